@@ -1,0 +1,68 @@
+"""What drives the cis field during a stage.  The engine does not care where the cis fraction
+comes from; a stage picks one driver:
+
+- `PrescribedCis`: the stage's `cis_fraction` (uniform, or linear through the reference
+  thickness from the bottom face to the top face), set once at the stage start;
+- `HeldCis`: a dark stage with no light model in the scene keeps the field as it is.
+
+The light model (attenuation + isomerization ODE) plugs in here as a further driver.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class CisDriver:
+    """Base: nothing changes.  `before_chunk` runs before each chunk of mechanical steps."""
+
+    def __init__(self, sim, stage):
+        self.sim = sim
+        self.stage = stage
+
+    def before_chunk(self, t_stage: float, dt_chunk: float) -> None:
+        """t_stage, dt_chunk: mechanical seconds since the stage start, and of the chunk."""
+
+    def steady(self) -> bool:
+        return True
+
+    def default_cap(self, mechanical_cap: float) -> float:
+        """Longest a "steady" stage may run [mechanical s] when the scene sets no cap."""
+        return mechanical_cap
+
+
+class HeldCis(CisDriver):
+    pass
+
+
+class PrescribedCis(CisDriver):
+    def __init__(self, sim, stage):
+        super().__init__(sim, stage)
+        sim.engine.set_cis(prescribed_cis(sim.mesh, stage.cis_fraction))
+        sim.engine.compute_forces()
+
+
+def prescribed_cis(mesh, cis_fraction) -> np.ndarray:
+    """Per-node cis fraction: a uniform value, or (bottom, top) linear in the reference height."""
+    if isinstance(cis_fraction, (tuple, list)):
+        bottom, top = cis_fraction
+        eta = mesh.node_X[:, 1] / mesh.thickness
+        return bottom + (top - bottom) * eta
+    return np.full(mesh.node_count, float(cis_fraction))
+
+
+def make_driver(sim, stage) -> CisDriver:
+    if stage.cis_fraction is not None:
+        return PrescribedCis(sim, stage)
+    light_driver = _light_driver()
+    if light_driver is not None:
+        return light_driver(sim, stage)
+    return HeldCis(sim, stage)
+
+
+def _light_driver():
+    try:
+        from .light import LightDriver
+    except ImportError:
+        return None
+    return LightDriver

@@ -1,0 +1,383 @@
+"""The FE engine: Taichi fields and kernels for the strip's explicit dynamics.
+
+Model (fixed during a run): reference mesh, lumped masses, quadrature data, material.
+State (advanced by `advance`): node positions, velocities, forces, cis fraction.
+Control (set by a stage): which nodes are prescribed, and where; what drives the cis field.
+
+One step, kick-drift-kick leapfrog:
+    kick half -> drift -> clear forces -> element forces -> kick half -> damping
+Prescribed nodes have zero inverse mass, so kicks and drifts leave them where the boundary
+condition put them (the Warp pattern).
+
+Energy density per quadrature point (plane strain, F_zz = 1), see SPEC section 2:
+    W = -(mu Jm / 2) ln(1 - (I1bar - 3) / Jm)                      Gent, isochoric
+        + a mu c (E : (n (x) n - I/3))                               strain-nematic coupling
+and per element, as a mean dilatation Jbar = (1/A) int J dA (Q9/P0, no volumetric locking):
+    U_bulk = A (K / 2) (ln Jbar)^2
+"""
+
+
+
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from . import backend
+from .mesh import StripMesh
+
+STATUS_OK = 0
+STATUS_INVERTED = 1  # an element's J <= 0 at a quadrature point
+STATUS_LOCKUP = 2  # Gent limit reached: I1bar - 3 >= Jm
+STATUS_NONFINITE = 4  # a NaN or inf in positions or velocities
+
+
+@dataclass(frozen=True)
+class MaterialParams:
+    """SI units: Pa, Pa s, kg/m^3; coupling a and Gent Jm dimensionless; director in radians."""
+
+    shear_modulus: float = 570e3
+    bulk_modulus: float = 28e6
+    gent_jm: float = 30.0
+    coupling: float = 1.27
+    density: float = 1100.0
+    viscosity: float = 0.0
+    director_rad: float = 0.0
+
+    @property
+    def lame_lambda(self) -> float:
+        return self.bulk_modulus - 2.0 * self.shear_modulus / 3.0
+
+    @property
+    def plane_strain_modulus(self) -> float:
+        """E' = E / (1 - nu^2) of the linearised material, the beam's bending modulus."""
+        lam, mu = self.lame_lambda, self.shear_modulus
+        return 4.0 * mu * (lam + mu) / (lam + 2.0 * mu)
+
+    @property
+    def dilatational_modulus(self) -> float:
+        """K + 4 mu / 3: sets the fastest (bulk) wave speed."""
+        return self.bulk_modulus + 4.0 * self.shear_modulus / 3.0
+
+
+def first_bending_frequency(length: float, thickness: float, material: MaterialParams,
+                            mass_scaling: float = 1.0) -> float:
+    """omega_1 [rad/s] of the flat clamped-clamped strip (Euler-Bernoulli, plane strain).
+
+    omega_1 = (4.730)^2 / L^2 sqrt(E' h^2 / (12 rho)); about 8.7e3 rad/s for the default strip.
+    """
+    beta = 4.730040745  # first root of cos(b) cosh(b) = 1
+    rho = material.density * mass_scaling
+    return beta ** 2 / length ** 2 * np.sqrt(material.plane_strain_modulus * thickness ** 2 / (12.0 * rho))
+
+
+@ti.data_oriented
+class Engine:
+    """Fields and kernels of one strip.  Build after `backend.init`.
+
+    Fields (all SI; real = f32 or f64 as chosen at init):
+      node_X     (N,) vec2 real, reference positions [m]
+      node_x     (N,) vec2 real, current positions [m]
+      node_v     (N,) vec2 real, velocities [m/s]
+      node_f     (N,) vec2 real, forces per unit depth [N/m]
+      node_mass  (N,) real, lumped mass per unit depth [kg/m]
+      node_inv_mass (N,) real, 0 for prescribed nodes [m/kg]
+      node_cis   (N,) real, cis fraction n_c = 1 - n_t in [0, 1]
+      elem_nodes (E, 9) i32, Q9 connectivity
+      qp_shape   (9,) 9-vector real, shape functions at each quadrature point
+      qp_grad    (9,) 2x9 matrix real, reference gradients dN/dX at each point [1/m]
+      qp_weight  (9,) real, quadrature weights [m^2]
+    """
+
+    def __init__(self, mesh: StripMesh, material: MaterialParams, mass_scaling: float = 1.0):
+        self.mesh = mesh
+        self.material = material
+        self.mass_scaling = float(mass_scaling)
+        self.viscous = material.viscosity > 0.0
+        real = backend.real()
+        self.real = real
+        N, E = mesh.node_count, mesh.elem_count
+        self.node_count, self.elem_count = N, E
+
+        self.node_X = ti.Vector.field(2, real, shape=N)
+        self.node_x = ti.Vector.field(2, real, shape=N)
+        self.node_v = ti.Vector.field(2, real, shape=N)
+        self.node_f = ti.Vector.field(2, real, shape=N)
+        self.node_mass = ti.field(real, shape=N)
+        self.node_inv_mass = ti.field(real, shape=N)
+        self.node_cis = ti.field(real, shape=N)
+        self.elem_nodes = ti.field(ti.i32, shape=(E, 9))
+        self.qp_shape = ti.Vector.field(9, real, shape=9)
+        self.qp_grad = ti.Matrix.field(2, 9, real, shape=9)
+        self.qp_weight = ti.field(real, shape=9)
+        # material and damping, read by kernels (0-D fields: changeable without recompiling)
+        self.mu = ti.field(real, shape=())
+        self.bulk = ti.field(real, shape=())
+        self.jm = ti.field(real, shape=())
+        self.coupling = ti.field(real, shape=())
+        self.eta = ti.field(real, shape=())
+        self.director = ti.Vector.field(2, real, shape=())
+        self.mass_damping = ti.field(real, shape=())  # gamma [1/s]
+        # bookkeeping
+        self.status = ti.field(ti.i32, shape=())
+        self.energy_elastic = ti.field(real, shape=())
+        self.energy_nematic = ti.field(real, shape=())
+        self.energy_kinetic = ti.field(real, shape=())
+        self.energy_dissipated = ti.field(real, shape=())
+
+        self.node_X.from_numpy(mesh.node_X.astype(np.float64))
+        self.node_x.from_numpy(mesh.node_X.astype(np.float64))
+        self.node_v.fill(0.0)
+        self.node_f.fill(0.0)
+        self.node_cis.fill(0.0)
+        self.elem_nodes.from_numpy(mesh.elem_nodes.astype(np.int32))
+        self.qp_shape.from_numpy(mesh.qp_shape)
+        self.qp_grad.from_numpy(np.transpose(mesh.qp_grad, (0, 2, 1)).copy())
+        self.qp_weight.from_numpy(mesh.qp_weight)
+        self.mass = mesh.node_volume * material.density * self.mass_scaling
+        self.node_mass.from_numpy(self.mass)
+        self.set_prescribed(np.zeros(0, dtype=np.int64))
+        self.set_material(material)
+        self.mass_damping[None] = 0.0
+        self.status[None] = 0
+        self.energy_dissipated[None] = 0.0
+
+    # ---- control ---------------------------------------------------------------------
+    def set_material(self, material: MaterialParams) -> None:
+        if (material.viscosity > 0.0) != self.viscous:
+            raise ValueError("switching Kelvin-Voigt viscosity on or off needs a new Engine")
+        self.material = material
+        self.mu[None] = material.shear_modulus
+        self.bulk[None] = material.bulk_modulus
+        self.jm[None] = material.gent_jm
+        self.coupling[None] = material.coupling
+        self.eta[None] = material.viscosity
+        self.director[None] = (np.cos(material.director_rad), np.sin(material.director_rad))
+
+    def set_prescribed(self, nodes, targets=None) -> None:
+        """Hold `nodes` at `targets` (default: where they are): zero inverse mass and velocity."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        inv = 1.0 / self.mass
+        inv[nodes] = 0.0
+        self.prescribed = nodes
+        self.node_inv_mass.from_numpy(inv)
+        if len(nodes):
+            x = self.node_x.to_numpy()
+            v = self.node_v.to_numpy()
+            if targets is not None:
+                x[nodes] = targets
+            v[nodes] = 0.0
+            self.node_x.from_numpy(x)
+            self.node_v.from_numpy(v)
+
+    def set_cis(self, cis) -> None:
+        self.node_cis.from_numpy(np.broadcast_to(np.asarray(cis, dtype=np.float64), (self.node_count,)).copy())
+
+    # ---- constitutive law ------------------------------------------------------------
+    @ti.func
+    def deviatoric_nematic(self, F, c):
+        """Gent (isochoric) + nematic energy density and first Piola stress at one point."""
+        mu, jm, a, n = self.mu[None], self.jm[None], self.coupling[None], self.director[None]
+        J = F.determinant()
+        C = F.transpose() @ F
+        I1 = C.trace() + 1.0  # F_zz = 1
+        Jc = ti.max(J, 1e-12)
+        j23 = ti.pow(Jc, -2.0 / 3.0)
+        I1bar = j23 * I1
+        slack = 1.0 - (I1bar - 3.0) / jm
+        if slack <= 1e-9:
+            ti.atomic_or(self.status[None], STATUS_LOCKUP)
+        if J <= 0.0:
+            ti.atomic_or(self.status[None], STATUS_INVERTED)
+        slack = ti.max(slack, 1e-9)
+        W_gent = -0.5 * mu * jm * ti.log(slack)
+        # F^-T via the cofactor, safe for J -> 0 (the status flag stops the run)
+        Finv_T = (1.0 / Jc) * ti.Matrix([[F[1, 1], -F[1, 0]], [-F[0, 1], F[0, 0]]])
+        # dW/dI1bar = mu / (2 slack);  dI1bar/dF = J^(-2/3) (2 F - (2/3) I1 F^-T)
+        P = (mu / slack) * j23 * (F - (I1 / 3.0) * Finv_T)
+        # E : (n n - I/3) with E = (C - I)/2 (3x3, E_zz = 0)
+        nn = n.outer_product(n)
+        Id = ti.Matrix.identity(self.real, 2)
+        En = 0.5 * (n.dot(C @ n) - 1.0) - (C.trace() - 2.0) / 6.0
+        W_nem = a * mu * c * En
+        P += a * mu * c * (F @ (nn - Id / 3.0))
+        return W_gent, W_nem, P, J, Finv_T
+
+    @ti.func
+    def element_gather(self, e, field: ti.template()):
+        """Positions (or velocities) of element e's nine nodes as the columns of a 2x9 matrix."""
+        X = ti.Matrix.zero(self.real, 2, 9)
+        for a in ti.static(range(9)):
+            p = field[self.elem_nodes[e, a]]
+            X[0, a] = p[0]
+            X[1, a] = p[1]
+        return X
+
+    @ti.func
+    def element_forces(self, e):
+        """Add element e's forces -dU/dx to node_f; return its elastic, nematic energies and
+        viscous power.  Quadrature loops are runtime loops: unrolling them costs compile time
+        and gains nothing measurable."""
+        X = self.element_gather(e, self.node_x)
+        cis = ti.Vector.zero(self.real, 9)
+        for a in ti.static(range(9)):
+            cis[a] = self.node_cis[self.elem_nodes[e, a]]
+        area = 0.0
+        vol = 0.0
+        for g in range(9):
+            F = X @ self.qp_grad[g].transpose()
+            area += self.qp_weight[g]
+            vol += self.qp_weight[g] * F.determinant()
+        Jbar = vol / area
+        if Jbar <= 0.0:
+            ti.atomic_or(self.status[None], STATUS_INVERTED)
+        Jbar_c = ti.max(Jbar, 1e-12)
+        lnJ = ti.log(Jbar_c)
+        p_bulk = self.bulk[None] * lnJ / Jbar_c  # dU_bulk/dJbar per unit area
+        f_local = ti.Matrix.zero(self.real, 2, 9)
+        w_el = area * 0.5 * self.bulk[None] * lnJ * lnJ
+        w_nem = 0.0
+        w_visc = 0.0
+        V = ti.Matrix.zero(self.real, 2, 9)
+        if ti.static(self.viscous):
+            V = self.element_gather(e, self.node_v)
+        for g in range(9):
+            G = self.qp_grad[g]
+            F = X @ G.transpose()
+            c = self.qp_shape[g].dot(cis)
+            W_gent, W_nem, P, J, Finv_T = self.deviatoric_nematic(F, c)
+            P += p_bulk * J * Finv_T
+            if ti.static(self.viscous):
+                # Kelvin-Voigt: Cauchy stress 2 eta D, pulled back to first Piola
+                Fdot = V @ G.transpose()
+                Lv = Fdot @ Finv_T.transpose()
+                D = 0.5 * (Lv + Lv.transpose())
+                Pv = 2.0 * self.eta[None] * J * D @ Finv_T
+                P += Pv
+                w_visc += self.qp_weight[g] * (Pv * Fdot).sum()
+            f_local -= self.qp_weight[g] * (P @ G)
+            w_el += self.qp_weight[g] * W_gent
+            w_nem += self.qp_weight[g] * W_nem
+        for a in ti.static(range(9)):
+            self.node_f[self.elem_nodes[e, a]] += ti.Vector([f_local[0, a], f_local[1, a]])
+        return w_el, w_nem, w_visc
+
+    # ---- kernels ---------------------------------------------------------------------
+    @ti.kernel
+    def compute_forces(self):
+        """Fill node_f with -dU/dx and the elastic/nematic energies (no dissipation)."""
+        for i in self.node_f:
+            self.node_f[i] = ti.Vector([0.0, 0.0])
+        self.energy_elastic[None] = 0.0
+        self.energy_nematic[None] = 0.0
+        for e in range(self.elem_count):
+            w_el, w_nem, w_visc = self.element_forces(e)
+            self.energy_elastic[None] += w_el
+            self.energy_nematic[None] += w_nem
+
+    @ti.kernel
+    def compute_kinetic(self):
+        self.energy_kinetic[None] = 0.0
+        for i in self.node_v:
+            self.energy_kinetic[None] += 0.5 * self.node_mass[i] * self.node_v[i].norm_sqr()
+
+    @ti.func
+    def kick_drift(self, i, dt):
+        v = self.node_v[i] + 0.5 * dt * self.node_inv_mass[i] * self.node_f[i]
+        self.node_v[i] = v
+        self.node_x[i] += dt * v
+        self.node_f[i] = ti.Vector([0.0, 0.0])
+
+    @ti.func
+    def kick_damp(self, i, dt, decay):
+        v = self.node_v[i] + 0.5 * dt * self.node_inv_mass[i] * self.node_f[i]
+        vd = v * decay
+        # mass-proportional damping, integrated exactly: what it removes is dissipated
+        self.energy_dissipated[None] += 0.5 * self.node_mass[i] * (v.norm_sqr() - vd.norm_sqr())
+        self.node_v[i] = vd
+
+    @ti.kernel
+    def advance_serial(self, nsteps: ti.i32, dt: float):
+        """nsteps leapfrog steps in one launch, loops serialised (fastest on one CPU core)."""
+        decay = ti.exp(-self.mass_damping[None] * dt)
+        ti.loop_config(serialize=True)
+        for step in range(nsteps):
+            for i in range(self.node_count):
+                self.kick_drift(i, dt)
+            for e in range(self.elem_count):
+                w_el, w_nem, w_visc = self.element_forces(e)
+                if ti.static(self.viscous):
+                    self.energy_dissipated[None] += dt * w_visc
+            for i in range(self.node_count):
+                self.kick_damp(i, dt, decay)
+
+    @ti.kernel
+    def step_kick_drift(self, dt: float):
+        for i in range(self.node_count):
+            self.kick_drift(i, dt)
+
+    @ti.kernel
+    def step_forces(self, dt: float):
+        for e in range(self.elem_count):
+            w_el, w_nem, w_visc = self.element_forces(e)
+            if ti.static(self.viscous):
+                self.energy_dissipated[None] += dt * w_visc
+
+    @ti.kernel
+    def step_kick_damp(self, dt: float):
+        decay = ti.exp(-self.mass_damping[None] * dt)
+        for i in range(self.node_count):
+            self.kick_damp(i, dt, decay)
+
+    @ti.kernel
+    def check_finite(self):
+        for i in self.node_x:
+            s = self.node_x[i].sum() + self.node_v[i].sum()
+            if not (s == s) or ti.abs(s) > 1e30:
+                ti.atomic_or(self.status[None], STATUS_NONFINITE)
+
+    # ---- Python-side driver helpers ----------------------------------------------------
+    def advance(self, nsteps: int, dt: float, serial=None) -> None:
+        """Advance nsteps.  Requires node_f to hold the forces of the current positions
+        (call compute_forces once after changing positions or cis by hand)."""
+        if serial is None:
+            serial = backend.current_arch() == "cpu"
+        dtv = float(dt)
+        if serial:
+            self.advance_serial(int(nsteps), dtv)
+        else:
+            for _ in range(int(nsteps)):
+                self.step_kick_drift(dtv)
+                self.step_forces(dtv)
+                self.step_kick_damp(dtv)
+
+    def energies(self) -> dict:
+        """Elastic (Gent + bulk), nematic, kinetic and dissipated energy per unit depth [J/m].
+
+        Recomputes node_f at the current positions (harmless: it is what advance expects)."""
+        self.compute_forces()
+        self.compute_kinetic()
+        return {
+            "elastic": float(self.energy_elastic[None]),
+            "nematic": float(self.energy_nematic[None]),
+            "kinetic": float(self.energy_kinetic[None]),
+            "dissipated": float(self.energy_dissipated[None]),
+        }
+
+    def forces(self) -> np.ndarray:
+        self.compute_forces()
+        return self.node_f.to_numpy()
+
+    def positions(self) -> np.ndarray:
+        return self.node_x.to_numpy()
+
+    def set_positions(self, x, v=None) -> None:
+        self.node_x.from_numpy(np.asarray(x, dtype=np.float64))
+        self.node_v.from_numpy(np.zeros((self.node_count, 2)) if v is None else np.asarray(v, dtype=np.float64))
+        self.compute_forces()
+
+    def take_status(self) -> int:
+        self.check_finite()
+        s = int(self.status[None])
+        self.status[None] = 0
+        return s

@@ -1,0 +1,342 @@
+"""Run a scene: build the strip, lay it into its initial state, run the stages, write results.
+
+Clocks.  Stage durations and reported times are physical seconds of the isomerization clock.
+The mechanics runs on a compressed clock: the cis lifetime tau (physical) is simulated as
+R / omega_1 mechanical seconds (R = light.time_scale), so one physical second is
+`mech_per_second = R / (omega_1 tau)` simulated seconds.  This keeps isomerization slow against
+mechanical relaxation (quasi-static) without wasting steps (SPEC section 3).
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, backend, measure, output
+from .drivers import make_driver
+from .engine import (STATUS_INVERTED, STATUS_LOCKUP, STATUS_NONFINITE, Engine, MaterialParams,
+                     first_bending_frequency)
+from .errors import RunError
+from .mesh import build_strip_mesh
+from .shapes import buckled_positions
+from .stability import stable_time_step
+
+# Records (trajectory samples, steady checks) every this many radians of the first mode.
+RECORD_RADIANS = 0.05
+# A "steady" dark stage with no cap gives up after this many radians of the first mode.
+DEFAULT_STEADY_RADIANS = 400.0
+
+
+@dataclass
+class Trajectory:
+    """Samples taken every record interval (SI, time in physical seconds)."""
+
+    time: list = field(default_factory=list)
+    mid_x: list = field(default_factory=list)
+    mid_y: list = field(default_factory=list)
+    stage: list = field(default_factory=list)
+    elastic: list = field(default_factory=list)
+    nematic: list = field(default_factory=list)
+    kinetic: list = field(default_factory=list)
+    dissipated: list = field(default_factory=list)
+    residual: list = field(default_factory=list)
+    snap_time: list = field(default_factory=list)
+    snap_x: list = field(default_factory=list)
+    snap_cis: list = field(default_factory=list)
+    snap_stage: list = field(default_factory=list)
+
+
+class Simulation:
+    """A scene made runnable: mesh, engine, clocks and initial state."""
+
+    def __init__(self, scene, arch: str = "cpu"):
+        self.scene = scene
+        backend.ensure(arch, scene.mesh.float_bits)
+        st, mat = scene.strip, scene.material
+        self.mesh = build_strip_mesh(st.length, st.thickness, scene.mesh.rows,
+                                     aspect=getattr(scene.mesh, "aspect", 1.0) or 1.0)
+        self.material = MaterialParams(
+            shear_modulus=mat.shear_modulus, bulk_modulus=mat.bulk_modulus, gent_jm=mat.gent_jm,
+            coupling=mat.coupling, density=mat.density, viscosity=mat.viscosity,
+            director_rad=np.deg2rad(st.director_deg))
+        self.engine = Engine(self.mesh, self.material, mass_scaling=scene.dynamics.mass_scaling)
+        self.omega1 = first_bending_frequency(st.length, st.thickness, self.material,
+                                              scene.dynamics.mass_scaling)
+        self.engine.mass_damping[None] = 2.0 * scene.dynamics.mass_damping_ratio * self.omega1
+        self.mech_per_second = scene.light.time_scale / (self.omega1 * scene.light.cis_lifetime)
+        self.time_mech = 0.0
+        self.steps = 0
+        self.stress_scale = mat.shear_modulus * self.mesh.node_spacing
+        self._lay_initial_state()
+        self.stability = stable_time_step(self.engine)
+        self.dt = scene.mesh.dt_factor * self.stability["dt_limit"]
+        self.warnings = []
+        if scene.mesh.dt_factor > 1.0:
+            msg = (f"mesh.dt_factor = {scene.mesh.dt_factor:g} puts the time step above the "
+                   f"stability limit ({self.stability['dt_limit']:.3g} s); the run will likely "
+                   f"blow up: use mesh.dt_factor <= 1")
+            self.warnings.append(msg)
+            warnings.warn(msg, RuntimeWarning, stacklevel=2)
+        self.record_steps = max(1, int(round(RECORD_RADIANS / self.omega1 / self.dt)))
+
+    @property
+    def time(self) -> float:
+        """Physical time [s]."""
+        return self.time_mech / self.mech_per_second
+
+    def _lay_initial_state(self) -> None:
+        st, mesh = self.scene.strip, self.mesh
+        x = buckled_positions(mesh, st.boundary, st.prestrain, st.initial,
+                              asymmetry=st.imperfection or 0.0,
+                              poisson=self.material.lame_lambda / (self.material.lame_lambda
+                                                                   + 2.0 * self.material.shear_modulus))
+        self.engine.set_positions(x)
+        if st.boundary == "clamped":
+            nodes = np.concatenate([mesh.left_face, mesh.right_face])
+        elif st.boundary == "pinned":
+            nodes = np.array([mesh.node(0, mesh.ny), mesh.node(2 * mesh.nx, mesh.ny)])
+        else:
+            nodes = np.zeros(0, dtype=np.int64)
+        self.engine.set_prescribed(nodes, x[nodes])
+        self.engine.compute_forces()
+
+    # ---- observables ------------------------------------------------------------------
+    def residual(self) -> float:
+        """Largest force on a free node over mu * node spacing (a dimensionless stress imbalance)."""
+        f = self.engine.node_f.to_numpy()
+        f[self.engine.prescribed] = 0.0
+        return float(np.max(np.hypot(f[:, 0], f[:, 1])) / self.stress_scale)
+
+    def kinetic_ratio(self, kinetic: float) -> float:
+        """Kinetic energy over mu times the strip's area (per unit depth)."""
+        return kinetic / (self.scene.material.shear_modulus * self.mesh.length * self.mesh.thickness)
+
+    def mechanically_steady(self, kinetic: float) -> bool:
+        tol = self.scene.dynamics.steady_tolerance
+        return self.residual() < tol and self.kinetic_ratio(kinetic) < tol * tol
+
+
+def diagnose(status: int, sim: Simulation) -> str:
+    """What went wrong, and what to change."""
+    dtf = sim.scene.mesh.dt_factor
+    if dtf > 1.0 and status & (STATUS_NONFINITE | STATUS_INVERTED):
+        return (f"time step {dtf:.2g}x the stability limit: lower mesh.dt_factor to 1 or below "
+                f"(numerical blow-up at t = {sim.time:.4g} s)")
+    if status & STATUS_LOCKUP:
+        return (f"Gent lock-up at t = {sim.time:.4g} s: the stretch reached the limit set by "
+                f"material.gent_Jm = {sim.scene.material.gent_jm:g}; raise material.gent_Jm or lower "
+                f"the coupling, intensity or prestrain")
+    if status & STATUS_INVERTED:
+        return (f"an element inverted (J <= 0) at t = {sim.time:.4g} s: the deformation is too "
+                f"large for the mesh; raise mesh.rows or lower mesh.dt_factor")
+    return (f"positions or velocities became NaN/inf at t = {sim.time:.4g} s: lower "
+            f"mesh.dt_factor or raise dynamics.mass_damping_ratio")
+
+
+class Recorder:
+    """Samples the trajectory and keeps a bounded, evenly thinned set of snapshots."""
+
+    def __init__(self, sim: Simulation, max_snapshots: int):
+        self.sim = sim
+        self.traj = Trajectory()
+        self.max_snapshots = max(2, int(max_snapshots))
+        self.every = 1
+        self.count = 0
+
+    def sample(self, stage: int, energies: dict, force_snapshot: bool = False) -> None:
+        sim, tr = self.sim, self.traj
+        x = sim.engine.positions()
+        m = sim.mesh.midspan_node
+        tr.time.append(sim.time)
+        tr.mid_x.append(x[m, 0])
+        tr.mid_y.append(x[m, 1])
+        tr.stage.append(stage)
+        for key in ("elastic", "nematic", "kinetic", "dissipated"):
+            getattr(tr, key).append(energies[key])
+        tr.residual.append(sim.residual())
+        if force_snapshot or self.count % self.every == 0:
+            self.snapshot(stage, x)
+        self.count += 1
+
+    def snapshot(self, stage: int, x: np.ndarray | None = None) -> None:
+        tr = self.traj
+        if x is None:
+            x = self.sim.engine.positions()
+        tr.snap_time.append(self.sim.time)
+        tr.snap_x.append(x.copy())
+        tr.snap_cis.append(self.sim.engine.node_cis.to_numpy())
+        tr.snap_stage.append(stage)
+        if len(tr.snap_time) > self.max_snapshots:
+            # thin: keep every other snapshot (always the newest), sample half as often
+            keep = list(range(0, len(tr.snap_time) - 1, 2)) + [len(tr.snap_time) - 1]
+            for name in ("snap_time", "snap_x", "snap_cis", "snap_stage"):
+                arr = getattr(tr, name)
+                setattr(tr, name, [arr[i] for i in keep])
+            self.every *= 2
+
+    def arrays(self) -> dict:
+        tr, mesh = self.traj, self.sim.mesh
+        return dict(
+            time=np.array(tr.time), mid_x=np.array(tr.mid_x), mid_y=np.array(tr.mid_y),
+            mid_deflection=np.array(tr.mid_y) - 0.5 * mesh.thickness,
+            stage=np.array(tr.stage, dtype=np.int32),
+            energy_elastic=np.array(tr.elastic), energy_nematic=np.array(tr.nematic),
+            energy_kinetic=np.array(tr.kinetic), energy_dissipated=np.array(tr.dissipated),
+            residual=np.array(tr.residual),
+            snap_time=np.array(tr.snap_time), snap_x=np.array(tr.snap_x),
+            snap_cis=np.array(tr.snap_cis), snap_stage=np.array(tr.snap_stage, dtype=np.int32),
+            node_X=mesh.node_X, elem_nodes=mesh.elem_nodes,
+            grid_shape=np.array(mesh.grid_shape), mid_surface=mesh.mid_surface,
+            midspan_node=np.array(mesh.midspan_node),
+        )
+
+
+def _check_out_dir(out_dir: Path, scene, force: bool) -> None:
+    summary = out_dir / "summary.json"
+    if summary.exists() and not force:
+        import json
+        try:
+            old = json.loads(summary.read_text()).get("scene")
+        except (OSError, ValueError):
+            old = None
+        if old != scene.raw:
+            raise RunError(f"{out_dir} holds the results of a different run; choose another "
+                           f"--out or pass --force to overwrite")
+
+
+def versions() -> dict:
+    import scipy
+    import taichi
+    return {"lcetaichi": __version__, "taichi": ".".join(map(str, taichi.__version__)),
+            "numpy": np.__version__, "scipy": scipy.__version__,
+            "python": platform.python_version()}
+
+
+def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None) -> list[dict]:
+    """Run every stage of the scene; returns one report per stage.  Raises RunError on a
+    blow-up, after restoring the last good state."""
+    scene, eng = sim.scene, sim.engine
+    reports = []
+    good = (eng.positions(), eng.node_v.to_numpy(), eng.node_cis.to_numpy(), sim.time_mech)
+    recorder.sample(0, eng.energies(), force_snapshot=True)
+    for k, stage in enumerate(scene.stages):
+        driver = make_driver(sim, stage)
+        t0 = sim.time_mech
+        cap = (scene.dynamics.max_steady * sim.mech_per_second if scene.dynamics.max_steady
+               else driver.default_cap(DEFAULT_STEADY_RADIANS / sim.omega1))
+        end = t0 + stage.duration * sim.mech_per_second if stage.duration is not None else t0 + cap
+        reached = False
+        while sim.time_mech < end - 0.5 * sim.dt:
+            n = min(sim.record_steps, max(1, int(round((end - sim.time_mech) / sim.dt))))
+            driver.before_chunk(sim.time_mech - t0, n * sim.dt)
+            eng.advance(n, sim.dt)
+            sim.time_mech += n * sim.dt
+            sim.steps += n
+            status = eng.take_status()
+            if status:
+                x, v, c, t = good
+                eng.set_positions(x, v)
+                eng.set_cis(c)
+                sim.time_mech = t
+                recorder.snapshot(k)
+                raise RunError(diagnose(status, sim))
+            energies = eng.energies()
+            recorder.sample(k, energies)
+            good = (eng.positions(), eng.node_v.to_numpy(), eng.node_cis.to_numpy(), sim.time_mech)
+            if on_chunk is not None:
+                on_chunk(sim, recorder)
+            if stage.duration is None and sim.mechanically_steady(energies["kinetic"]) and driver.steady():
+                reached = True
+                break
+        recorder.snapshot(k)
+        x = eng.positions()
+        d = measure.midspan_deflection(sim.mesh, x)
+        reports.append({
+            "index": k, "end_time_s": sim.time, "steady": reached if stage.duration is None else None,
+            "mid_deflection_um": d * 1e6, "state": measure.classify_state(d, sim.mesh.thickness),
+            "residual": sim.residual(),
+        })
+    return reports
+
+
+def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: float,
+              status: str = "completed", message: str | None = None) -> dict:
+    scene, mesh = sim.scene, sim.mesh
+    x = sim.engine.positions()
+    arrays = recorder.arrays()
+    d = measure.midspan_deflection(mesh, x)
+    h = mesh.thickness
+    initial_state = measure.classify_state(float(arrays["mid_deflection"][0]), h)
+    if reports:
+        # the state after the first (dark relaxation) stage is the one the light starts from
+        initial_state = reports[0]["state"] if len(reports) > 1 else initial_state
+    final_state = measure.classify_state(d, h)
+    t_start = reports[0]["end_time_s"] if len(reports) > 1 else 0.0
+    crossing = measure.first_crossing(arrays["time"], arrays["mid_deflection"], start=t_start)
+    snapped = (initial_state in ("up", "down") and final_state in ("up", "down")
+               and final_state != initial_state)
+    energies = sim.engine.energies()
+    volume = mesh.length * mesh.thickness
+    summary = {
+        "name": scene.name, "status": status, "message": message,
+        "initial_state": initial_state, "final_state": final_state,
+        "snapped": bool(snapped), "snap_time_s": crossing if snapped else None,
+        "mid_deflection_um": d * 1e6,
+        "length_ratio": measure.length_ratio(mesh, x),
+        "thickness_ratio": measure.thickness_ratio(mesh, x),
+        "energies_J_per_m": energies,
+        "energy_density_mJ_cm3": {k: v / volume * 1e-3 for k, v in energies.items()},
+        "stages": reports, "steps": sim.steps, "wall_s": wall,
+        "time_step_s": sim.dt, "time_step_limit_s": sim.stability["dt_limit"],
+        "omega1_rad_s": sim.omega1, "mech_seconds_per_second": sim.mech_per_second,
+        "mesh": {"rows": mesh.ny, "elements_along": mesh.nx, "nodes": mesh.node_count,
+                 "element": "Q9 (9-node quadratic quadrilateral), mean-dilatation bulk"},
+        "warnings": sim.warnings,
+        "scene": scene.raw, "versions": versions(),
+    }
+    if scene.strip.boundary == "free":
+        k_ref, k_cur = measure.curvature(mesh, x)
+        summary["curvature_rad_per_um"] = k_ref * 1e-6
+        summary["curvature_per_current_rad_per_um"] = k_cur * 1e-6
+    else:
+        summary["curvature_rad_per_um"] = None
+        summary["curvature_per_current_rad_per_um"] = None
+    return summary
+
+
+def write_results(out_dir: Path, summary: dict, recorder: Recorder) -> None:
+    output.write_npz(out_dir / "trajectory.npz", **recorder.arrays())
+    output.write_json(out_dir / "summary.json", summary)
+
+
+def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: bool = False) -> dict:
+    """Run a scene end to end and write summary.json and trajectory.npz into out_dir."""
+    out_dir = Path(out_dir)
+    _check_out_dir(out_dir, scene, force)
+    wall0 = time.perf_counter()
+    sim = Simulation(scene, arch=arch)
+    recorder = Recorder(sim, scene.output.snapshots)
+    status, message, reports = "completed", None, []
+    try:
+        reports = run_stages(sim, recorder)
+    except RunError as err:
+        status, message = "failed", str(err)
+    except KeyboardInterrupt:
+        status, message = "interrupted", "interrupted by the user"
+    summary = summarize(sim, recorder, reports, time.perf_counter() - wall0, status, message)
+    write_results(out_dir, summary, recorder)
+    if not quiet:
+        print(f"{scene.name}: {summary['final_state']} (from {summary['initial_state']}), "
+              f"snapped={summary['snapped']}, mid-span {summary['mid_deflection_um']:.2f} um, "
+              f"{sim.steps} steps in {summary['wall_s']:.1f} s -> {out_dir}", file=sys.stderr)
+    if status == "failed":
+        raise RunError(f"{message} (last good state kept in {out_dir})")
+    if status == "interrupted":
+        raise KeyboardInterrupt
+    return summary

@@ -1,0 +1,70 @@
+"""Initial shapes: the reference strip laid onto a buckled centreline.
+
+A clamped strip compressed to end distance L0 (1 - eps) is started on its first buckling mode,
+theta(s) = A sin(2 pi s / L0) (pinned: A cos(pi s / L0)), with A fixed by the end distance:
+int_0^L0 cos(theta) ds = L0 J0(A) = L0 (1 - eps).  The sign of A picks "up" or "down"; this
+is the removable imperfection of SPEC section 2 - it only chooses the basin, and the dark
+relaxation that follows finds the true equilibrium (the exact elastica, not this sine).
+An optional small antisymmetric component breaks the left-right symmetry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import brentq
+from scipy.special import j0
+
+from .mesh import StripMesh
+
+
+def mode_amplitude(prestrain: float) -> float:
+    """Slope amplitude A with J0(A) = 1 - prestrain (first zero of J0 is at 2.405)."""
+    if prestrain <= 0.0:
+        return 0.0
+    return float(brentq(lambda a: j0(a) - (1.0 - prestrain), 0.0, 2.4048))
+
+
+def buckled_positions(mesh: StripMesh, boundary: str, prestrain: float, initial: str,
+                      asymmetry: float = 0.0, poisson: float = 0.5) -> np.ndarray:
+    """Node positions of the strip laid onto the buckled centreline (mid-surface at y = h0/2).
+
+    asymmetry: amplitude [m] of an added antisymmetric (full-sine) deflection, for breaking the
+    left-right symmetry; 0 keeps the shape exactly symmetric.
+    poisson: plane-strain Poisson ratio lambda / (lambda + 2 mu).  Bending strains fibres by
+    -kappa z; letting the thickness follow (eps_yy = -poisson eps_xx, so a point at z sits at
+    z + poisson kappa z^2 / 2 along the normal) starts the strip with no through-thickness
+    stress.  Without it, 12/13 of the seed's energy is a thickness-wise strain that leaves as
+    violent bulk waves.
+    """
+    L, h = mesh.length, mesh.thickness
+    X, Y = mesh.node_X[:, 0], mesh.node_X[:, 1]
+    if initial == "flat" or prestrain <= 0.0 or boundary == "free":
+        scale = 1.0 if boundary == "free" else 1.0 - prestrain
+        return np.stack([X * scale, Y], axis=1)
+    sign = 1.0 if initial == "up" else -1.0
+    A = sign * mode_amplitude(prestrain)
+    s = np.linspace(0.0, L, 4001)
+    if boundary == "clamped":
+        theta = A * np.sin(2.0 * np.pi * s / L)
+    else:  # pinned
+        theta = A * np.cos(np.pi * s / L)
+    # antisymmetric perturbation: clamped w = a (sin ks - sin 2ks / 2), k = 2 pi / L, whose
+    # slope vanishes at both ends; pinned w = a sin ks
+    if asymmetry:
+        k = 2.0 * np.pi / L
+        if boundary == "clamped":
+            theta = theta + asymmetry * k * (np.cos(k * s) - np.cos(2.0 * k * s))
+        else:
+            theta = theta + asymmetry * k * np.cos(k * s)
+    dx, dy = np.cos(theta), np.sin(theta)
+    cx = np.concatenate([[0.0], np.cumsum(0.5 * (dx[1:] + dx[:-1]) * np.diff(s))])
+    cy = np.concatenate([[0.0], np.cumsum(0.5 * (dy[1:] + dy[:-1]) * np.diff(s))])
+    # rescale x so the ends sit exactly at the clamp distance despite the perturbation
+    cx *= (1.0 - prestrain) * L / cx[-1]
+    xc = np.interp(X, s, cx)
+    yc = np.interp(X, s, cy)
+    th = np.interp(X, s, theta)
+    kappa = np.interp(X, s, np.gradient(theta, s))
+    z = Y - 0.5 * h
+    z = z + 0.5 * poisson * kappa * z * z
+    return np.stack([xc - z * np.sin(th), 0.5 * h + yc + z * np.cos(th)], axis=1)
