@@ -60,7 +60,7 @@ class Simulation:
         backend.ensure(arch, scene.mesh.float_bits)
         st, mat = scene.strip, scene.material
         self.mesh = build_strip_mesh(st.length, st.thickness, scene.mesh.rows,
-                                     aspect=getattr(scene.mesh, "aspect", 1.0) or 1.0)
+                                     aspect=scene.mesh.aspect)
         self.material = MaterialParams(
             shear_modulus=mat.shear_modulus, bulk_modulus=mat.bulk_modulus, gent_jm=mat.gent_jm,
             coupling=mat.coupling, density=mat.density, viscosity=mat.viscosity,

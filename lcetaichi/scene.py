@@ -84,6 +84,7 @@ class Mesh:
     rows: int  # element rows through the thickness
     dt_factor: float  # safety factor C on the stable time step
     float_bits: int  # 32 | 64
+    aspect: float  # element length along the strip over element thickness
 
 
 @dataclass(frozen=True)
@@ -453,7 +454,7 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
     "dynamics": (
         Key("mass_damping_ratio", "mass_damping_ratio", _Number(ge=0, le=100), 1.0),
         Key("mass_scaling", "mass_scaling", _Number(gt=0, le=1e6), 1.0),
-        Key("steady_tolerance", "steady_tolerance", _Number(gt=0, lt=1), 1e-4),
+        Key("steady_tolerance", "steady_tolerance", _Number(gt=0, lt=1), 1e-6),
         Key("max_steady_s", "max_steady", _Number(gt=0, **SECONDS)),
     ),
     "mesh": (
@@ -461,6 +462,7 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         # Above the stable limit is allowed on purpose (stability studies); the engine warns.
         Key("dt_factor", "dt_factor", _Number(gt=0, le=10), 0.5),
         Key("float_bits", "float_bits", _Choice([32, 64]), 64),
+        Key("aspect", "aspect", _Number(ge=0.25, le=8), 1.0),
     ),
     "light": (
         Key("saturation_intensity_mW_cm2", "saturation_intensity", _Number(gt=0, **MW_CM2), 16.0),

@@ -50,7 +50,7 @@ def test_defaults_in_si():
     assert s.strip.imperfection is None
     assert s.material.shear_modulus == pytest.approx(570e3) and s.material.bulk_modulus == pytest.approx(28e6)
     assert (s.material.gent_jm, s.material.density, s.material.coupling, s.material.viscosity) == (30.0, 1100.0, 1.27, 0.0)
-    assert (s.dynamics.mass_damping_ratio, s.dynamics.mass_scaling, s.dynamics.steady_tolerance) == (1.0, 1.0, 1e-4)
+    assert (s.dynamics.mass_damping_ratio, s.dynamics.mass_scaling, s.dynamics.steady_tolerance) == (1.0, 1.0, 1e-6)
     assert s.dynamics.max_steady is None
     assert (s.mesh.rows, s.mesh.dt_factor, s.mesh.float_bits) == (4, 0.5, 64)
     assert s.light.saturation_intensity == pytest.approx(160.0)  # 16 mW/cm^2 = 160 W/m^2

@@ -1,0 +1,106 @@
+"""Steady states against closed forms: pure bending (beam theory), uniform isomerization
+(the calibrated free deformation), the clamped elastica, and up/down mirror symmetry."""
+
+import numpy as np
+import pytest
+
+from lcetaichi import measure
+from lcetaichi.elastica import clamped_elastica
+from lcetaichi.engine import MaterialParams
+from lcetaichi.runner import Recorder, Simulation, run_stages
+from lcetaichi.scene import scene_from_dict
+
+MAT = MaterialParams()
+
+
+def relax(data, overrides=()):
+    sim = Simulation(scene_from_dict(data, overrides=overrides))
+    reports = run_stages(sim, Recorder(sim, 4))
+    assert all(r["steady"] for r in reports), reports
+    return sim, sim.engine.positions()
+
+
+def free_strip(length_um, cis, director="along", rows=4, tol=1e-6):
+    return {"name": "t", "strip": {"boundary": "free", "length_um": length_um, "director": director},
+            "mesh": {"rows": rows}, "dynamics": {"steady_tolerance": tol},
+            "stages": [{"cis_fraction": cis}]}
+
+
+def beam_theory_curvature(bottom, top, thickness, mat=MAT):
+    """Linear plane-strain beam with the nematic eigenstress s0 = a mu c (n n - I/3), n = x:
+    the free-strip eigenstrain along x is -(s0_xx - lambda/(lambda + 2 mu) s0_yy) / E', and a
+    free strip takes its linear-in-y part as curvature (positive = towards the light, bottom)."""
+    lam, mu = mat.lame_lambda, mat.shear_modulus
+    per_cis = -mat.coupling * mu * (2.0 / 3.0 + lam / (3.0 * (lam + 2.0 * mu))) / mat.plane_strain_modulus
+    return per_cis * (top - bottom) / thickness
+
+
+def test_pure_bending_matches_beam_theory():
+    """Cis fraction linear through the thickness (eigenstrain ~0.3 %, the linear regime)."""
+    bottom, top = 0.01, 0.0
+    sim, x = relax(free_strip(400.0, {"bottom": bottom, "top": top}))
+    k_ref, _ = measure.curvature(sim.mesh, x)
+    expected = beam_theory_curvature(bottom, top, 30e-6)
+    assert expected > 0  # more cis at the bottom contracts the bottom: bends towards the light
+    assert k_ref == pytest.approx(expected, rel=0.02), f"FE {k_ref:.5g} 1/m vs beam {expected:.5g} 1/m"
+
+
+@pytest.mark.parametrize("director, length, thickness", [("along", 0.75, 1.33), ("across", 1.33, 0.75)])
+def test_uniform_isomerization_gives_calibrated_deformation(director, length, thickness):
+    sim, x = relax(free_strip(150.0, 1.0, director=director, rows=2))
+    assert measure.length_ratio(sim.mesh, x) == pytest.approx(length, rel=0.02)
+    assert measure.thickness_ratio(sim.mesh, x) == pytest.approx(thickness, rel=0.02)
+    k_ref, _ = measure.curvature(sim.mesh, x)
+    assert abs(k_ref) * 30e-6 < 1e-3  # uniform: no bending
+
+
+def clamped(prestrain, initial="down", rows=4, tol=1e-6):
+    return {"name": "t", "strip": {"prestrain": prestrain, "initial": initial},
+            "mesh": {"rows": rows}, "dynamics": {"steady_tolerance": tol}, "stages": [{}]}
+
+
+def extensible_elastica_deflection(prestrain, mat=MAT, length=1e-3, thickness=30e-6):
+    """The exact elastica, corrected to first order for the centreline's axial strain
+    N / (E' h) with N = P cos(theta) from the elastica's own end force P: the bent shape is
+    that of the inextensible elastica with the slightly smaller compression
+    eps - (P / E' h) <cos^2 theta>."""
+    e = clamped_elastica(prestrain)
+    axial = e.force_ratio * thickness ** 2 / (12.0 * length ** 2)  # P L^2/B * B/(E' h L^2)
+    eps = prestrain - axial * np.mean(np.cos(e.theta) ** 2)
+    return clamped_elastica(eps).deflection_ratio * length
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("prestrain", [0.05, 0.1, 0.3])
+def test_dark_clamped_strip_buckles_to_the_elastica(prestrain):
+    sim, x = relax(clamped(prestrain))
+    fe = -measure.midspan_deflection(sim.mesh, x)
+    exact = extensible_elastica_deflection(prestrain)
+    inextensible = clamped_elastica(prestrain).deflection_ratio * 1e-3
+    assert fe == pytest.approx(exact, rel=0.02), (
+        f"FE {fe * 1e6:.2f} um, elastica {exact * 1e6:.2f} um (inextensible {inextensible * 1e6:.2f})")
+
+
+@pytest.mark.slow
+def test_buckling_converges_with_refinement():
+    exact = extensible_elastica_deflection(0.3)
+    errors = []
+    for rows in (1, 2):
+        sim, x = relax(clamped(0.3, rows=rows))
+        errors.append(abs(-measure.midspan_deflection(sim.mesh, x) - exact) / exact)
+    assert errors[1] < errors[0], f"errors at rows 1, 2: {errors}"
+
+
+@pytest.mark.slow
+def test_up_and_down_are_mirror_images_with_equal_energy():
+    sims = {s: relax(clamped(0.3, initial=s, rows=2)) for s in ("up", "down")}
+    (su, xu), (sd, xd) = sims["up"], sims["down"]
+    h = su.mesh.thickness
+    # mirror about the clamp line y = h/2 maps node (i, j) of one to node (i, 2ny - j) of the other
+    gx, gy = su.mesh.grid_shape
+    mirror = np.array([su.mesh.node(i, gy - 1 - j) for j in range(gy) for i in range(gx)])
+    xd_m = xd[mirror].copy()
+    xd_m[:, 1] = h - xd_m[:, 1]
+    assert np.abs(xu - xd_m).max() < 1e-3 * h
+    eu, ed = su.engine.energies(), sd.engine.energies()
+    assert eu["elastic"] == pytest.approx(ed["elastic"], rel=1e-4)
