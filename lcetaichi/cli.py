@@ -20,7 +20,8 @@ from lcetaichi.errors import LceError
 # ``set_defaults(func=...)``; ``func(args)`` returns an exit code (None = 0). They are imported
 # at every start, so they must import heavy dependencies (Taichi) inside their commands. A module
 # that does not exist (yet) is skipped.
-EXTRA_COMMANDS: list[str] = []
+EXTRA_COMMANDS: list[str] = ["lcetaichi.freestrip", "lcetaichi.analytic.cli", "lcetaichi.extract",
+                             "lcetaichi.render"]
 
 EXIT_ERROR = 2
 EXIT_INTERRUPTED = 130

@@ -214,10 +214,12 @@ class Engine:
         return X
 
     @ti.func
-    def element_forces(self, e):
+    def element_forces(self, e, atomic: ti.template()):
         """Add element e's forces -dU/dx to node_f; return its elastic, nematic energies and
-        viscous power.  Quadrature loops are runtime loops: unrolling them costs compile time
-        and gains nothing measurable."""
+        viscous power.  The quadrature loops stay runtime loops: unrolled they ran 2-3x faster
+        but cost ~19 s of Taichi's Python front end per Engine and process (the offline cache
+        does not skip that part).  `atomic` = False for serialised loops: a plain read-add-write, since a
+        float64 atomic add is a compare-and-swap loop on a CPU."""
         X = self.element_gather(e, self.node_x)
         cis = ti.Vector.zero(self.real, 9)
         for a in ti.static(range(9)):
@@ -259,7 +261,12 @@ class Engine:
             w_el += self.qp_weight[g] * W_gent
             w_nem += self.qp_weight[g] * W_nem
         for a in ti.static(range(9)):
-            self.node_f[self.elem_nodes[e, a]] += ti.Vector([f_local[0, a], f_local[1, a]])
+            n = self.elem_nodes[e, a]
+            fa = ti.Vector([f_local[0, a], f_local[1, a]])
+            if ti.static(atomic):
+                self.node_f[n] += fa
+            else:
+                self.node_f[n] = self.node_f[n] + fa
         return w_el, w_nem, w_visc
 
     # ---- kernels ---------------------------------------------------------------------
@@ -271,7 +278,7 @@ class Engine:
         self.energy_elastic[None] = 0.0
         self.energy_nematic[None] = 0.0
         for e in range(self.elem_count):
-            w_el, w_nem, w_visc = self.element_forces(e)
+            w_el, w_nem, w_visc = self.element_forces(e, True)
             self.energy_elastic[None] += w_el
             self.energy_nematic[None] += w_nem
 
@@ -290,26 +297,28 @@ class Engine:
 
     @ti.func
     def kick_damp(self, i, dt, decay):
+        """Second half kick, then mass-proportional damping integrated exactly; returns the
+        kinetic energy the damping removed (dissipated)."""
         v = self.node_v[i] + 0.5 * dt * self.node_inv_mass[i] * self.node_f[i]
-        vd = v * decay
-        # mass-proportional damping, integrated exactly: what it removes is dissipated
-        self.energy_dissipated[None] += 0.5 * self.node_mass[i] * (v.norm_sqr() - vd.norm_sqr())
-        self.node_v[i] = vd
+        self.node_v[i] = v * decay
+        return 0.5 * self.node_mass[i] * v.norm_sqr() * (1.0 - decay * decay)
 
     @ti.kernel
     def advance_serial(self, nsteps: ti.i32, dt: float):
         """nsteps leapfrog steps in one launch, loops serialised (fastest on one CPU core)."""
         decay = ti.exp(-self.mass_damping[None] * dt)
+        dissipated = 0.0
         ti.loop_config(serialize=True)
         for step in range(nsteps):
             for i in range(self.node_count):
                 self.kick_drift(i, dt)
             for e in range(self.elem_count):
-                w_el, w_nem, w_visc = self.element_forces(e)
+                w_el, w_nem, w_visc = self.element_forces(e, False)
                 if ti.static(self.viscous):
-                    self.energy_dissipated[None] += dt * w_visc
+                    dissipated += dt * w_visc
             for i in range(self.node_count):
-                self.kick_damp(i, dt, decay)
+                dissipated += self.kick_damp(i, dt, decay)
+        self.energy_dissipated[None] += dissipated
 
     @ti.kernel
     def step_kick_drift(self, dt: float):
@@ -319,7 +328,7 @@ class Engine:
     @ti.kernel
     def step_forces(self, dt: float):
         for e in range(self.elem_count):
-            w_el, w_nem, w_visc = self.element_forces(e)
+            w_el, w_nem, w_visc = self.element_forces(e, True)
             if ti.static(self.viscous):
                 self.energy_dissipated[None] += dt * w_visc
 
@@ -327,7 +336,7 @@ class Engine:
     def step_kick_damp(self, dt: float):
         decay = ti.exp(-self.mass_damping[None] * dt)
         for i in range(self.node_count):
-            self.kick_damp(i, dt, decay)
+            self.energy_dissipated[None] += self.kick_damp(i, dt, decay)
 
     @ti.kernel
     def check_finite(self):

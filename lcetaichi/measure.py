@@ -27,8 +27,8 @@ def classify_state(deflection: float, thickness: float) -> str:
 def mid_surface_angle(mesh: StripMesh, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Reference arc length S0, tangent angle theta and stretch ds/dS0 along the mid-surface.
 
-    The mid-surface row of Q9 nodes is interpolated element by element with the element's own
-    quadratic shape functions, evaluated at the element's middle node.
+    Second-order finite differences along the mid-surface row of nodes (one-sided at the ends,
+    where they equal the end element's own quadratic interpolation).
     """
     ids = mesh.mid_surface
     X = mesh.node_X[ids, 0]
@@ -83,3 +83,22 @@ def first_crossing(time: np.ndarray, deflection: np.ndarray, start: float = 0.0)
         return None
     i0, i1 = nz[change[0]], nz[change[0] + 1]
     return float(t[i0] + (t[i1] - t[i0]) * d[i0] / (d[i0] - d[i1]))
+
+
+def snap_outcome(time: np.ndarray, deflection: np.ndarray, thickness: float,
+                 start: float = 0.0) -> dict:
+    """Outcome of a run from its mid-span deflection history.
+
+    The initial state is the state at `start` (the end of the preparation stage), the final
+    state the last sample's.  It snapped when both are buckled and differ; the snap time is the
+    first sign change after `start`.  A crossing and back is not a snap.
+    """
+    t = np.asarray(time, dtype=float)
+    d = np.asarray(deflection, dtype=float)
+    i0 = int(np.searchsorted(t, start, side="left"))
+    i0 = min(i0, len(t) - 1)
+    initial = classify_state(float(d[i0]), thickness)
+    final = classify_state(float(d[-1]), thickness)
+    snapped = initial in ("up", "down") and final in ("up", "down") and initial != final
+    return {"initial_state": initial, "final_state": final, "snapped": bool(snapped),
+            "snap_time_s": first_crossing(t, d, start=t[i0]) if snapped else None}

@@ -271,22 +271,14 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
     x = sim.engine.positions()
     arrays = recorder.arrays()
     d = measure.midspan_deflection(mesh, x)
-    h = mesh.thickness
-    initial_state = measure.classify_state(float(arrays["mid_deflection"][0]), h)
-    if reports:
-        # the state after the first (dark relaxation) stage is the one the light starts from
-        initial_state = reports[0]["state"] if len(reports) > 1 else initial_state
-    final_state = measure.classify_state(d, h)
+    # the light acts on the state the first (preparation) stage leaves
     t_start = reports[0]["end_time_s"] if len(reports) > 1 else 0.0
-    crossing = measure.first_crossing(arrays["time"], arrays["mid_deflection"], start=t_start)
-    snapped = (initial_state in ("up", "down") and final_state in ("up", "down")
-               and final_state != initial_state)
+    outcome = measure.snap_outcome(arrays["time"], arrays["mid_deflection"], mesh.thickness, t_start)
     energies = sim.engine.energies()
     volume = mesh.length * mesh.thickness
     summary = {
         "name": scene.name, "status": status, "message": message,
-        "initial_state": initial_state, "final_state": final_state,
-        "snapped": bool(snapped), "snap_time_s": crossing if snapped else None,
+        **outcome,
         "mid_deflection_um": d * 1e6,
         "length_ratio": measure.length_ratio(mesh, x),
         "thickness_ratio": measure.thickness_ratio(mesh, x),
@@ -315,22 +307,58 @@ def write_results(out_dir: Path, summary: dict, recorder: Recorder) -> None:
     output.write_json(out_dir / "summary.json", summary)
 
 
+class LiveOutput:
+    """Called after every chunk: the live renderer's latest.png and snapshot frames, and every
+    `every_wall_s` seconds a complete trajectory.npz and a summary marked "running", so a long
+    run can be watched and a killed run keeps what it made."""
+
+    def __init__(self, out_dir: Path, scene, wall0: float, every_wall_s: float = 20.0):
+        self.out_dir, self.wall0, self.every = out_dir, wall0, every_wall_s
+        self.last = time.perf_counter()
+        self.renderer = None
+        if scene.output.render:
+            from .render import LiveRenderer
+            self.renderer = LiveRenderer(out_dir, scene.raw)
+
+    def __call__(self, sim, recorder) -> None:
+        if self.renderer is not None:
+            self.renderer(sim, recorder)
+        now = time.perf_counter()
+        if now - self.last >= self.every:
+            self.last = now
+            summary = summarize(sim, recorder, [], now - self.wall0, status="running")
+            write_results(self.out_dir, summary, recorder)
+
+    def finish(self, sim, recorder) -> None:
+        if self.renderer is not None:
+            self.renderer.finish(sim, recorder)
+
+
 def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: bool = False) -> dict:
-    """Run a scene end to end and write summary.json and trajectory.npz into out_dir."""
+    """Run a scene end to end and write summary.json, trajectory.npz and (unless
+    output.render = false) frames, latest.png and run.gif into out_dir."""
     out_dir = Path(out_dir)
     _check_out_dir(out_dir, scene, force)
     wall0 = time.perf_counter()
     sim = Simulation(scene, arch=arch)
     recorder = Recorder(sim, scene.output.snapshots)
+    live = LiveOutput(out_dir, scene, wall0)
     status, message, reports = "completed", None, []
     try:
-        reports = run_stages(sim, recorder)
+        reports = run_stages(sim, recorder, on_chunk=live)
     except RunError as err:
         status, message = "failed", str(err)
     except KeyboardInterrupt:
         status, message = "interrupted", "interrupted by the user"
+    finally:
+        live.finish(sim, recorder)
     summary = summarize(sim, recorder, reports, time.perf_counter() - wall0, status, message)
+    if live.renderer is not None:
+        summary["render_ms_per_frame"] = float(np.mean(live.renderer.ms_per_frame)) if live.renderer.ms_per_frame else None
     write_results(out_dir, summary, recorder)
+    if scene.output.render and scene.output.frames > 0:
+        from .render import render_run
+        render_run(out_dir, frames=scene.output.frames)
     if not quiet:
         print(f"{scene.name}: {summary['final_state']} (from {summary['initial_state']}), "
               f"snapped={summary['snapped']}, mid-span {summary['mid_deflection_um']:.2f} um, "

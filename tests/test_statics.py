@@ -1,11 +1,13 @@
 """Steady states against closed forms: pure bending (beam theory), uniform isomerization
 (the calibrated free deformation), the clamped elastica, and up/down mirror symmetry."""
 
+import functools
+
 import numpy as np
 import pytest
 
 from lcetaichi import measure
-from lcetaichi.elastica import clamped_elastica
+from lcetaichi.elastica import clamped_elastica, pinned_elastica
 from lcetaichi.engine import MaterialParams
 from lcetaichi.runner import Recorder, Simulation, run_stages
 from lcetaichi.scene import scene_from_dict
@@ -54,27 +56,35 @@ def test_uniform_isomerization_gives_calibrated_deformation(director, length, th
     assert abs(k_ref) * 30e-6 < 1e-3  # uniform: no bending
 
 
-def clamped(prestrain, initial="down", rows=4, tol=1e-6):
-    return {"name": "t", "strip": {"prestrain": prestrain, "initial": initial},
+def clamped(prestrain, initial="down", rows=4, tol=1e-6, boundary="clamped"):
+    return {"name": "t", "strip": {"prestrain": prestrain, "initial": initial, "boundary": boundary},
             "mesh": {"rows": rows}, "dynamics": {"steady_tolerance": tol}, "stages": [{}]}
 
 
-def extensible_elastica_deflection(prestrain, mat=MAT, length=1e-3, thickness=30e-6):
+def extensible_elastica_deflection(prestrain, mat=MAT, length=1e-3, thickness=30e-6,
+                                   elastica=clamped_elastica):
     """The exact elastica, corrected to first order for the centreline's axial strain
     N / (E' h) with N = P cos(theta) from the elastica's own end force P: the bent shape is
     that of the inextensible elastica with the slightly smaller compression
     eps - (P / E' h) <cos^2 theta>."""
-    e = clamped_elastica(prestrain)
+    e = elastica(prestrain)
     axial = e.force_ratio * thickness ** 2 / (12.0 * length ** 2)  # P L^2/B * B/(E' h L^2)
     eps = prestrain - axial * np.mean(np.cos(e.theta) ** 2)
-    return clamped_elastica(eps).deflection_ratio * length
+    return elastica(eps).deflection_ratio * length
+
+
+@functools.lru_cache(maxsize=None)
+def clamped_deflection(prestrain, rows=4):
+    """Mid-span deflection [m, positive down] of the relaxed dark clamped strip (cached: the
+    convergence test reuses the runs of the elastica test)."""
+    sim, x = relax(clamped(prestrain, rows=rows))
+    return -measure.midspan_deflection(sim.mesh, x)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("prestrain", [0.05, 0.1, 0.3])
 def test_dark_clamped_strip_buckles_to_the_elastica(prestrain):
-    sim, x = relax(clamped(prestrain))
-    fe = -measure.midspan_deflection(sim.mesh, x)
+    fe = clamped_deflection(prestrain)
     exact = extensible_elastica_deflection(prestrain)
     inextensible = clamped_elastica(prestrain).deflection_ratio * 1e-3
     assert fe == pytest.approx(exact, rel=0.02), (
@@ -82,13 +92,20 @@ def test_dark_clamped_strip_buckles_to_the_elastica(prestrain):
 
 
 @pytest.mark.slow
+def test_pinned_strip_buckles_to_the_pinned_elastica():
+    sim, x = relax(clamped(0.1, boundary="pinned"))
+    fe = -measure.midspan_deflection(sim.mesh, x)
+    exact = extensible_elastica_deflection(0.1, elastica=pinned_elastica)
+    assert fe == pytest.approx(exact, rel=0.02), f"FE {fe * 1e6:.2f} um, elastica {exact * 1e6:.2f} um"
+
+
+@pytest.mark.slow
 def test_buckling_converges_with_refinement():
-    exact = extensible_elastica_deflection(0.3)
-    errors = []
-    for rows in (1, 2):
-        sim, x = relax(clamped(0.3, rows=rows))
-        errors.append(abs(-measure.midspan_deflection(sim.mesh, x) - exact) / exact)
-    assert errors[1] < errors[0], f"errors at rows 1, 2: {errors}"
+    """Successive refinements change the deflection less and less (the FE converges to its own
+    limit, which differs from the first-order extensible elastica by a few tenths of 1 %)."""
+    d = [clamped_deflection(0.3, rows) for rows in (1, 2, 4)]
+    steps = [abs(d[1] - d[0]), abs(d[2] - d[1])]
+    assert steps[1] < 0.5 * steps[0], f"deflections at rows 1, 2, 4: {np.array(d) * 1e6} um"
 
 
 @pytest.mark.slow

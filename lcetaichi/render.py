@@ -1,0 +1,612 @@
+"""Frames of a run, drawn offscreen: the deformed strip coloured by cis fraction, the light.
+
+Headless by construction: a `matplotlib.figure.Figure` on the Agg canvas, never pyplot, so no
+window opens whatever MPLBACKEND says; GIFs go through imageio (Pillow), never ffmpeg. Every
+file is written atomically (`lcetaichi.output.write_bytes`), so a watcher or a killed run only
+ever sees complete images.
+
+What a frame shows (SPEC section 6), in the lab frame (x along the strip, +y up):
+
+- the deformed Q9 mesh, each element cut into 8 linear sub-triangles through its 9 nodes,
+  Gouraud-shaded by the node cis fraction on a fixed map (cividis: 0 dark blue, 1 yellow;
+  vmin 0, vmax 1) with a colour bar "cis fraction";
+- the light, which comes from BELOW: translucent violet bands from the bottom of the view up to
+  the strip's lowest surface over each lit lab-frame interval (above the strip where none is);
+- the aperture/screen: dark horizontal bars near the bottom over the opaque intervals;
+- clamps as dark blocks at the ends, a scale bar in um and the time label "t = 1.23 s".
+
+Masks come from the scene echo (`summary.json["scene"]`, file units) by `mask_geometry`.
+A material-frame mask (``mask = "material"``) lights the whole strip (the light is uniform;
+only the patterned material responds): it is drawn as uniform light, with the isomerizable
+material intervals outlined (dashed) on the deformed strip.  A stage with the light off (or at
+zero intensity) draws no beam and no screen.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .output import write_bytes
+
+__all__ = [
+    "CMAP", "sub_triangles", "boundary_edges", "render_frame", "mask_geometry",
+    "material_intervals", "clamp_line_of", "stage_start_times", "auto_view", "frame_size",
+    "encode_png",
+    "save_png", "write_gif", "frames_from_run", "render_run", "LiveRenderer", "register",
+]
+
+CMAP = "cividis"  # 0 dark blue -> 1 yellow, perceptually uniform, fixed for every frame
+BEAM_COLOR = "#8e6cd8"
+BEAM_ALPHA = 0.30
+SCREEN_COLOR = "0.12"
+CLAMP_COLOR = "0.25"
+# Q9 local node a = p + 3 q; each of the 4 sub-squares (p, q) in {0, 1}^2 is cut along its
+# (p, q)-(p+1, q+1) diagonal into two counter-clockwise triangles.
+_SUB_TRIANGLES = np.array([
+    [p + 3 * q, p + 1 + 3 * q, p + 1 + 3 * (q + 1)] if k == 0 else
+    [p + 3 * q, p + 1 + 3 * (q + 1), p + 3 * (q + 1)]
+    for q in range(2) for p in range(2) for k in range(2)
+])
+
+
+# --------------------------------------------------------------------------------------------
+# Mesh helpers (numpy)
+
+def sub_triangles(elem_nodes: np.ndarray) -> np.ndarray:
+    """(E, 9) Q9 connectivity -> (8 E, 3) linear triangles through the element's 9 nodes."""
+    elem_nodes = np.asarray(elem_nodes)
+    return elem_nodes[:, _SUB_TRIANGLES].reshape(-1, 3)
+
+
+def boundary_edges(triangles: np.ndarray) -> np.ndarray:
+    """(M, 2) node pairs of the edges that belong to one triangle only: the strip's outline."""
+    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    key = np.sort(e, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return e[counts[inverse.ravel()] == 1]
+
+
+def _lowest_surface(xs: np.ndarray, x: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Lowest height of the strip's outline above each abscissa xs (NaN where it is absent)."""
+    p0, p1 = x[edges[:, 0]], x[edges[:, 1]]
+    dx = p1[:, 0] - p0[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (xs[:, None] - p0[None, :, 0]) / dx[None, :]
+    hit = (t >= 0.0) & (t <= 1.0) & (dx[None, :] != 0.0)
+    y = np.where(hit, p0[None, :, 1] + t * (p1[None, :, 1] - p0[None, :, 1]), np.inf)
+    low = y.min(axis=1)
+    return np.where(np.isfinite(low), low, np.nan)
+
+
+def _mid_surface_ends(node_X: np.ndarray, x: np.ndarray) -> list[tuple[float, float]]:
+    """Current positions of the mid-surface nodes of the two end faces (the clamp points)."""
+    ends = []
+    for X_end in (node_X[:, 0].min(), node_X[:, 0].max()):
+        tol = 1e-12 + 1e-9 * np.ptp(node_X[:, 0])
+        face = np.nonzero(np.abs(node_X[:, 0] - X_end) <= tol)[0]
+        face = face[np.argsort(node_X[face, 1])]
+        m = face[len(face) // 2]
+        ends.append((float(x[m, 0]), float(x[m, 1])))
+    return ends
+
+
+def _grid_rows(node_X: np.ndarray) -> np.ndarray:
+    """(gy, gx) node ids of the structured grid (node i + gx j, rows bottom to top)."""
+    y0 = node_X[0, 1]
+    gx = int(np.count_nonzero(np.isclose(node_X[:, 1], y0, rtol=0, atol=1e-12)))
+    gy = node_X.shape[0] // gx
+    return np.arange(gx * gy).reshape(gy, gx)
+
+
+def _material_outline(node_X: np.ndarray, x: np.ndarray, X0: float, X1: float) -> np.ndarray:
+    """Closed polyline (K, 2) around the material between reference X0 and X1, deformed."""
+    rows = _grid_rows(node_X)
+    Xr = node_X[rows[0], 0]
+    X0, X1 = max(X0, Xr[0]), min(X1, Xr[-1])
+    if X1 <= X0:
+        return np.zeros((0, 2))
+    inner = Xr[(Xr > X0) & (Xr < X1)]
+    s = np.concatenate([[X0], inner, [X1]])
+
+    def along(j):
+        return np.stack([np.interp(s, Xr, x[rows[j], k]) for k in (0, 1)], axis=1)
+
+    def across(Xs):
+        return np.array([[np.interp(Xs, Xr, x[r, k]) for k in (0, 1)] for r in rows])
+
+    bottom, top = along(0), along(-1)
+    return np.concatenate([bottom, across(X1), top[::-1], across(X0)[::-1], bottom[:1]])
+
+
+def auto_view(positions, pad: float = 0.06, mirror_about: float | None = None) -> tuple:
+    """A view box (xmin, xmax, ymin, ymax) [m] holding every (N, 2) array in `positions`, with
+    room below the strip for the beam and the screens.  `mirror_about`: a height to make the box
+    symmetric about (the clamp line: a strip that snaps lands on the mirror image)."""
+    pts = np.concatenate([np.asarray(p).reshape(-1, 2) for p in positions])
+    xmin, ymin = pts.min(axis=0)
+    xmax, ymax = pts.max(axis=0)
+    if mirror_about is not None:
+        reach = max(ymax - mirror_about, mirror_about - ymin)
+        ymin, ymax = mirror_about - reach, mirror_about + reach
+    w = xmax - xmin
+    h = max(ymax - ymin, 0.08 * w)
+    xpad = pad * w + 0.02 * h
+    return (float(xmin - xpad), float(xmax + xpad),
+            float(ymin - 0.3 * h - 0.04 * w), float(ymax + 0.2 * h + 0.06 * w))
+
+
+# --------------------------------------------------------------------------------------------
+# Masks from the scene echo (file units: um, mW/cm2, s)
+
+def clamp_line_of(scene_raw: dict) -> tuple[float, float]:
+    """Lab x of the two ends [m]: the clamps at 0 and L0 (1 - eps) for a clamped or pinned strip,
+    the relaxed strip's ends 0 and L0 for a free one."""
+    strip = scene_raw["strip"]
+    length = float(strip["length_um"]) * 1e-6
+    if strip.get("boundary", "clamped") == "free":
+        return 0.0, length
+    return 0.0, length * (1.0 - float(strip.get("prestrain") or 0.0))
+
+
+def _light_on(stage: dict) -> bool:
+    light = stage.get("light")
+    intensity = stage.get("intensity_mW_cm2") or 0.0
+    if light is None:
+        return intensity > 0.0
+    return light == "on" and intensity > 0.0
+
+
+def _stage_width(stage: dict, t_stage: float | None) -> float | None:
+    """Mask width [m], following a width ramp (start_width_um -> width_um over ramp_s)."""
+    w = stage.get("width_um")
+    if w is None:
+        return None
+    w0, ramp = stage.get("start_width_um"), stage.get("ramp_s") or 0.0
+    if w0 is not None and ramp > 0.0 and t_stage is not None:
+        w = w0 + (w - w0) * min(max(t_stage / ramp, 0.0), 1.0)
+    return float(w) * 1e-6
+
+
+def _merge(intervals) -> list[tuple[float, float]]:
+    out: list[list[float]] = []
+    for a, b in sorted((min(a, b), max(a, b)) for a, b in intervals):
+        if out and a <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], b)
+        else:
+            out.append([a, b])
+    return [(a, b) for a, b in out]
+
+
+def _complement(intervals) -> list[tuple[float, float]]:
+    out, left = [], -math.inf
+    for a, b in _merge(intervals):
+        if a > left:
+            out.append((left, a))
+        left = b
+    if left < math.inf:
+        out.append((left, math.inf))
+    return out
+
+
+def mask_geometry(scene_raw: dict, stage_index: int, clamp_line: tuple[float, float] | None = None,
+                  t_stage: float | None = None) -> tuple[list, list]:
+    """Lab-frame (lit_intervals, opaque_intervals) [m] of a stage's illumination; an interval may
+    run to +-inf (the renderer clips it to the view).
+
+    clamp_line: lab x of the two ends (default `clamp_line_of(scene_raw)`); a lab-frame mask
+    with no centre_um is centred between them.  t_stage: physical seconds since the stage start,
+    for a width ramp (None: the final width).  Light off or zero intensity: ([], []).  A
+    "material" mask is uniform light (see `material_intervals` for the patterned material).
+    """
+    stage = scene_raw["stages"][stage_index]
+    if not _light_on(stage):
+        return [], []
+    if clamp_line is None:
+        clamp_line = clamp_line_of(scene_raw)
+    mask = stage.get("mask") or "uniform"
+    everywhere = [(-math.inf, math.inf)]
+    if mask in ("uniform", "material"):
+        return everywhere, []
+    if mask == "intervals":
+        lit = _merge((a * 1e-6, b * 1e-6) for a, b in stage["intervals_um"])
+        return lit, _complement(lit)
+    c = stage.get("center_um")
+    c = 0.5 * (clamp_line[0] + clamp_line[1]) if c is None else float(c) * 1e-6
+    half = 0.5 * _stage_width(stage, t_stage)
+    window = [(c - half, c + half)]
+    if mask == "aperture":
+        return window, _complement(window)
+    if mask == "screen":
+        return _complement(window), window
+    raise ValueError(f"unknown mask {mask!r} in stage {stage_index}")
+
+
+def material_intervals(scene_raw: dict, stage_index: int,
+                       t_stage: float | None = None) -> list[tuple[float, float]] | None:
+    """Reference-X intervals [m] that may isomerize under a "material" mask (None otherwise);
+    a width is centred on center_um, default mid-length L0 / 2."""
+    stage = scene_raw["stages"][stage_index]
+    if (stage.get("mask") or "uniform") != "material":
+        return None
+    if stage.get("intervals_um") is not None:
+        return _merge((a * 1e-6, b * 1e-6) for a, b in stage["intervals_um"])
+    c = stage.get("center_um")
+    c = 0.5 * float(scene_raw["strip"]["length_um"]) * 1e-6 if c is None else float(c) * 1e-6
+    half = 0.5 * _stage_width(stage, t_stage)
+    return [(c - half, c + half)]
+
+
+def stage_start_times(time_s, stage) -> dict[int, float]:
+    """Physical start time of each stage seen in a sampled trajectory: the last sample of the
+    stage before it (the first sample for the first stage)."""
+    t, s = np.asarray(time_s, dtype=float), np.asarray(stage)
+    if len(t) == 0:
+        return {}
+    starts = {}
+    for k in np.unique(s):
+        before = np.nonzero(s < k)[0]
+        starts[int(k)] = float(t[before[-1]]) if len(before) else float(t[0])
+    return starts
+
+
+def stage_caption(scene_raw: dict, stage_index: int) -> str:
+    stage = scene_raw["stages"][stage_index]
+    if stage.get("cis_fraction") is not None:
+        return f"stage {stage_index}: cis fraction prescribed"
+    if not _light_on(stage):
+        return f"stage {stage_index}: dark"
+    mask = stage.get("mask") or "uniform"
+    text = f"stage {stage_index}: {stage['intensity_mW_cm2']:g} mW/cm$^2$, {mask}"
+    if mask in ("aperture", "screen", "material") and stage.get("width_um") is not None:
+        text += f" {stage['width_um']:g} µm"
+    return text
+
+
+# --------------------------------------------------------------------------------------------
+# Drawing
+
+def _time_label(time_s: float) -> str:
+    return f"t = {time_s:.2f} s" if abs(time_s) >= 1.0 or time_s == 0 else f"t = {time_s:.3g} s"
+
+
+def _clip(intervals, lo: float, hi: float) -> list[tuple[float, float]]:
+    out = []
+    for a, b in intervals or ():
+        a, b = max(a, lo), min(b, hi)
+        if b > a:
+            out.append((a, b))
+    return out
+
+
+# Frame layout in inches: margins around the strip's axes, a band on the right for the colour
+# bar and one on top for the title.
+_MARGIN_IN, _TOP_IN, _CBAR_IN = 0.08, 0.32, 1.0
+
+
+def _axes_rect(W: float, H: float) -> tuple[float, float, float, float]:
+    return (_MARGIN_IN / W, _MARGIN_IN / H, (W - _MARGIN_IN - _CBAR_IN) / W,
+            (H - _MARGIN_IN - _TOP_IN) / H)
+
+
+def frame_size(view, height: float = 3.2, max_width: float = 12.0) -> tuple[float, float]:
+    """Figure size (inches) whose strip axes fit the view box's aspect at this height."""
+    xmin, xmax, ymin, ymax = view
+    ax_h = height - _MARGIN_IN - _TOP_IN
+    width = ax_h * (xmax - xmin) / (ymax - ymin) + _MARGIN_IN + _CBAR_IN
+    width = min(max(width, 3.0), max_width)
+    return round(width * 50) / 50, height  # whole pixels at 100 dpi (even at 50)
+
+
+def render_frame(node_X, elem_nodes, x, cis, time_s, *, lit=None, screens=None, clamps=None,
+                 title=None, scale_bar_um=100, size=(8, 3.2), dpi=100, view=None,
+                 material=None, shading="gouraud") -> np.ndarray:
+    """One frame as an (H, W, 3) uint8 RGB array (H = size[1] dpi, W = size[0] dpi).
+
+    node_X (N, 2) reference and x (N, 2) current positions [m]; elem_nodes (E, 9) Q9
+    connectivity; cis (N,) cis fraction; time_s physical time.  lit / screens: lab-frame lit and
+    opaque intervals [(x0, x1), ...] in m (see `mask_geometry`); clamps: [(x, y), (x, y)] clamp
+    points or None (free strip); view: (xmin, xmax, ymin, ymax) in m, fixed across the frames of
+    a movie (default `auto_view([x])`); material: reference-X intervals to outline (material
+    mask); shading: "gouraud" (interpolated) or "flat" (one colour per sub-triangle).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    node_X = np.asarray(node_X, dtype=float)
+    x = np.asarray(x, dtype=float)
+    cis = np.clip(np.asarray(cis, dtype=float), 0.0, 1.0)
+    tris = sub_triangles(elem_nodes)
+    edges = boundary_edges(tris)
+    if view is None:
+        view = auto_view([x])
+    xmin, xmax, ymin, ymax = view
+    vw, vh = xmax - xmin, ymax - ymin
+
+    fig = Figure(figsize=size, dpi=dpi, facecolor="white")
+    FigureCanvasAgg(fig)
+    W, H = size
+    ax = fig.add_axes(_axes_rect(W, H))
+    cax = fig.add_axes(((W - _CBAR_IN + 0.25) / W, 0.12, 0.14 / W, 0.70))
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    for spine in ax.spines.values():
+        spine.set_color("0.6")
+
+    # light from below, up to the strip's lowest surface (or through the view beside it)
+    for a, b in _clip(lit, xmin, xmax):
+        n = max(2, int(round(600 * (b - a) / vw)))
+        xs = np.linspace(a, b, n)
+        top = _lowest_surface(xs, x, edges)
+        top = np.where(np.isnan(top), ymax, top)
+        ax.fill_between(xs, ymin, top, color=BEAM_COLOR, alpha=BEAM_ALPHA, lw=0, zorder=1)
+    bar_h = 0.035 * vh
+    bar_y = ymin + 0.05 * vh
+    for a, b in _clip(screens, xmin, xmax):
+        ax.add_patch(Rectangle((a, bar_y), b - a, bar_h, color=SCREEN_COLOR, lw=0, zorder=2))
+
+    mesh = ax.tripcolor(x[:, 0], x[:, 1], tris, cis, shading=shading, cmap=CMAP,
+                        vmin=0.0, vmax=1.0, zorder=3)
+    ax.add_collection(LineCollection(x[edges], colors="0.15", linewidths=0.6, zorder=4))
+    for X0, X1 in material or ():
+        loop = _material_outline(node_X, x, X0, X1)
+        if len(loop):
+            ax.plot(loop[:, 0], loop[:, 1], ls="--", lw=0.9, color="white", zorder=4.5)
+
+    if clamps:
+        thick = float(np.ptp(node_X[:, 1]))
+        cw, ch = 0.025 * vw, max(3.0 * thick, 0.06 * vh)
+        left = min(range(len(clamps)), key=lambda i: clamps[i][0])
+        for i, (cx, cy) in enumerate(clamps):
+            x0 = cx - cw if i == left else cx
+            ax.add_patch(Rectangle((x0, cy - 0.5 * ch), cw, ch, color=CLAMP_COLOR, lw=0, zorder=5))
+
+    if scale_bar_um:
+        bar = AnchoredSizeBar(ax.transData, scale_bar_um * 1e-6, f"{scale_bar_um:g} µm",
+                              loc="upper left", frameon=False, size_vertical=0.012 * vh,
+                              color="black", fontproperties={"size": 9}, pad=0.4, sep=3)
+        ax.add_artist(bar)
+    ax.text(0.985, 0.96, _time_label(time_s), transform=ax.transAxes, ha="right", va="top",
+            fontsize=10, family="monospace", zorder=6)
+    if title:
+        fig.text(_MARGIN_IN / W, 1.0 - 0.04 / H, title, ha="left", va="top",
+                 fontsize=9 if W > 5 else 7, wrap=True)
+    cbar = fig.colorbar(mesh, cax=cax)
+    cbar.set_label("cis fraction", fontsize=9)
+    cbar.ax.tick_params(labelsize=8)
+
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+
+
+# --------------------------------------------------------------------------------------------
+# Files
+
+def encode_png(image: np.ndarray) -> bytes:
+    import imageio.v3 as iio
+    return iio.imwrite("<bytes>", np.asarray(image, dtype=np.uint8), extension=".png")
+
+
+def save_png(path, image: np.ndarray) -> Path:
+    """Write an (H, W, 3) uint8 image as PNG, atomically."""
+    write_bytes(path, encode_png(image))
+    return Path(path)
+
+
+def write_gif(path, images, fps: float = 10.0, loop: int = 0) -> Path:
+    """Write frames as an animated GIF (Pillow through imageio, no ffmpeg), atomically.
+    Note: Pillow merges consecutive identical frames."""
+    import imageio.v3 as iio
+    stack = np.stack([np.asarray(im, dtype=np.uint8) for im in images])
+    data = iio.imwrite("<bytes>", stack, extension=".gif", duration=1000.0 / fps, loop=loop)
+    write_bytes(path, data)
+    return Path(path)
+
+
+# --------------------------------------------------------------------------------------------
+# Whole runs
+
+class _RunFrames:
+    """A run folder's arrays and scene, with what every frame of it shares (view, clamps)."""
+
+    def __init__(self, run_dir):
+        self.run_dir = Path(run_dir)
+        with np.load(self.run_dir / "trajectory.npz") as data:
+            self.arrays = {k: data[k] for k in data.files}
+        summary_path = self.run_dir / "summary.json"
+        self.summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+        self.scene = self.summary.get("scene")
+        a = self.arrays
+        self.snap_time = a["snap_time"]
+        self.view = auto_view(list(a["snap_x"]))
+        boundary = self.scene["strip"].get("boundary", "clamped") if self.scene else "free"
+        self.clamped = boundary in ("clamped", "pinned")
+        self.clamp_line = clamp_line_of(self.scene) if self.scene else None
+        self.starts = stage_start_times(a["time"], a["stage"])
+
+    def indices(self, count: int) -> list[int]:
+        """Up to `count` snapshot indices evenly spread in time (nearest snapshot to each of
+        `count` equally spaced times; repeats dropped, so fewer when snapshots are fewer)."""
+        t = self.snap_time
+        if len(t) == 0 or count <= 0:
+            return []
+        targets = np.linspace(t[0], t[-1], count)
+        picked = [int(np.argmin(np.abs(t - target))) for target in targets]
+        picked[-1] = len(t) - 1
+        return list(dict.fromkeys(picked))
+
+    def render(self, i: int, **kwargs) -> np.ndarray:
+        a = self.arrays
+        x, k, t = a["snap_x"][i], int(a["snap_stage"][i]), float(a["snap_time"][i])
+        lit = screens = material = None
+        title = None
+        if self.scene:
+            t_stage = t - self.starts.get(k, 0.0)
+            lit, screens = mask_geometry(self.scene, k, self.clamp_line, t_stage)
+            material = material_intervals(self.scene, k, t_stage)
+            title = f"{self.scene.get('name', '')}: {stage_caption(self.scene, k)}"
+        clamps = _mid_surface_ends(a["node_X"], x) if self.clamped else None
+        kwargs.setdefault("size", frame_size(self.view))
+        return render_frame(a["node_X"], a["elem_nodes"], x, a["snap_cis"][i], t, lit=lit,
+                            screens=screens, clamps=clamps, title=title, view=self.view,
+                            material=material, **kwargs)
+
+
+def frames_from_run(run_dir, count: int, **kwargs) -> list[np.ndarray]:
+    """`count` frames of a run folder, at snapshots evenly spread in time (fewer when the run
+    kept fewer distinct snapshots), on one fixed view box."""
+    run = _RunFrames(run_dir)
+    return [run.render(i, **kwargs) for i in run.indices(count)]
+
+
+def render_run(run_dir, frames: int | None = None, fps: float = 10.0) -> dict:
+    """Draw a finished (or killed) run: frames/frame_0000.png ..., run.gif and latest.png (the
+    last snapshot) in the run folder.  frames: how many (default the scene's output.frames;
+    0 = only latest.png).  Returns the paths written and the mean cost of a frame (ms)."""
+    run = _RunFrames(run_dir)
+    if frames is None:
+        frames = int((run.scene or {}).get("output", {}).get("frames", 40))
+    t0 = time.perf_counter()
+    picked = run.indices(frames) if frames > 0 else [len(run.snap_time) - 1]
+    images = [run.render(i) for i in picked]
+    ms = 1e3 * (time.perf_counter() - t0) / max(1, len(images))
+    out = run.run_dir
+    written = {"latest": save_png(out / "latest.png", images[-1]), "frames": [], "gif": None}
+    if frames > 0:
+        frame_dir = out / "frames"
+        for n, image in enumerate(images):
+            written["frames"].append(save_png(frame_dir / f"frame_{n:04d}.png", image))
+        for stale in frame_dir.glob("frame_*.png"):  # left by an earlier, longer render
+            if stale not in written["frames"]:
+                stale.unlink()
+        written["gif"] = write_gif(out / "run.gif", images, fps=fps)
+    written["ms_per_frame"] = ms
+    return written
+
+
+class LiveRenderer:
+    """Draws a run while it goes: pass it as the runner's ``on_chunk(sim, recorder)``.
+
+    At most every `every_wall_s` seconds of wall time, when the recorder holds a snapshot newer
+    than the last one drawn, it draws that snapshot (``recorder.traj.snap_x[-1]``,
+    ``snap_cis[-1]``, ``snap_stage[-1]``, ``snap_time[-1]``; mesh from ``sim.mesh``) to
+    ``latest.png`` and to the next numbered ``snapshots/snap_0000.png`` (atomically).  The view
+    box is fixed from the first snapshot (mirrored about the clamp line for a clamped strip, so
+    a snap stays in frame) and only grows if the strip leaves it.  ``finish`` draws the final
+    snapshot regardless of the clock.  ``ms_per_frame`` holds the cost of each drawing.
+
+    A drawing error does not stop the run: it is warned once (RuntimeWarning) and kept in
+    ``error``, and the renderer switches itself off.
+    """
+
+    def __init__(self, run_dir, scene_raw: dict, every_wall_s: float = 2.0,
+                 clock=time.perf_counter):
+        self.run_dir = Path(run_dir)
+        self.scene = scene_raw
+        self.every_wall_s = float(every_wall_s)
+        self.clock = clock
+        self.clamp_line = clamp_line_of(scene_raw)
+        self.clamped = scene_raw["strip"].get("boundary", "clamped") in ("clamped", "pinned")
+        self.view = None
+        self.count = 0
+        self.ms_per_frame: list[float] = []
+        self.error: str | None = None
+        self._last_wall = None
+        self._last_snap = None
+        self._starts: dict[int, float] = {}
+
+    def __call__(self, sim, recorder) -> None:
+        if self.error is not None:
+            return
+        now = self.clock()
+        if self._last_wall is not None and now - self._last_wall < self.every_wall_s:
+            return
+        self.draw(sim, recorder)
+
+    def finish(self, sim, recorder) -> None:
+        """Draw the newest snapshot now (call after the stages, also after a failure)."""
+        if self.error is None:
+            self.draw(sim, recorder)
+
+    def draw(self, sim, recorder) -> bool:
+        tr = recorder.traj
+        if not tr.snap_time or tr.snap_time[-1] == self._last_snap:
+            return False
+        try:
+            t0 = time.perf_counter()
+            image = self._render(sim, tr)
+            data = encode_png(image)
+            write_bytes(self.run_dir / "snapshots" / f"snap_{self.count:04d}.png", data)
+            write_bytes(self.run_dir / "latest.png", data)
+            self.ms_per_frame.append(1e3 * (time.perf_counter() - t0))
+        except Exception as err:  # noqa: BLE001 - a preview must not kill the run
+            self.error = f"live rendering switched off: {type(err).__name__}: {err}"
+            warnings.warn(self.error, RuntimeWarning, stacklevel=2)
+            return False
+        self.count += 1
+        self._last_snap = tr.snap_time[-1]
+        self._last_wall = self.clock()
+        return True
+
+    def _render(self, sim, tr) -> np.ndarray:
+        node_X, elem_nodes = sim.mesh.node_X, sim.mesh.elem_nodes
+        x = np.asarray(tr.snap_x[-1])
+        k, t = int(tr.snap_stage[-1]), float(tr.snap_time[-1])
+        if self.view is None:
+            mirror = 0.5 * float(np.ptp(node_X[:, 1])) if self.clamped else None
+            self.view = auto_view([x], mirror_about=mirror)
+        else:
+            xmin, xmax, ymin, ymax = self.view
+            lo, hi = x.min(axis=0), x.max(axis=0)
+            if lo[0] < xmin or hi[0] > xmax or lo[1] < ymin or hi[1] > ymax:
+                grown = auto_view([x, np.array([[xmin, ymin], [xmax, ymax]])], pad=0.0)
+                self.view = (min(xmin, grown[0]), max(xmax, grown[1]),
+                             min(ymin, grown[2]), max(ymax, grown[3]))
+        if k not in self._starts:
+            self._starts.update(stage_start_times(tr.time, tr.stage))
+        t_stage = t - self._starts.get(k, t)
+        lit, screens = mask_geometry(self.scene, k, self.clamp_line, t_stage)
+        clamps = _mid_surface_ends(node_X, x) if self.clamped else None
+        title = f"{self.scene.get('name', '')}: {stage_caption(self.scene, k)}"
+        return render_frame(node_X, elem_nodes, x, tr.snap_cis[-1], t, lit=lit, screens=screens,
+                            clamps=clamps, title=title, view=self.view, size=frame_size(self.view),
+                            material=material_intervals(self.scene, k, t_stage))
+
+
+# --------------------------------------------------------------------------------------------
+# Command line: lcetaichi render RUN_DIR
+
+def _cmd_render(args) -> int:
+    import sys
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "trajectory.npz").exists():
+        raise FileNotFoundError(2, "no trajectory.npz (not a run folder?)",
+                                str(run_dir / "trajectory.npz"))
+    written = render_run(run_dir, frames=args.frames, fps=args.fps)
+    print(f"{run_dir}: {len(written['frames'])} frames, latest.png"
+          f"{', run.gif' if written['gif'] else ''} ({written['ms_per_frame']:.0f} ms/frame)",
+          file=sys.stderr)
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("render", help="draw the frames and GIF of a run folder",
+                              description="Draw frames/frame_NNNN.png, run.gif and latest.png "
+                                          "of a run folder (offscreen).")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run output folder")
+    p.add_argument("--frames", type=int, default=None,
+                   help="number of frames (default: the scene's output.frames; "
+                        "0 = latest.png only)")
+    p.add_argument("--fps", type=float, default=10.0, help="GIF frame rate (default 10)")
+    p.set_defaults(func=_cmd_render)
