@@ -1,0 +1,321 @@
+"""Following equilibria of the discrete model as a parameter changes.
+
+``follow_branch``: pseudo-arclength continuation of the KKT system ``R(z, lam; p) = 0`` in a
+scalar parameter ``p`` (intensity in mW/cm^2 or width in um), with the lowest constrained
+eigenvalue at every point.  A fold (``dp/ds`` changes sign) is where the followed state
+disappears: the snap threshold; the lowest eigenvalue crosses zero there.  With an exactly
+symmetric mask the symmetric branch may instead lose stability at a symmetry-breaking
+bifurcation without folding; both events are reported.
+
+``switch_on``: natural-parameter continuation of one state while the light's effect grows
+from nothing (``t = 0``) to full (``t = 1``) at fixed intensity and width, the homotopy used
+when a state must be found without an intensity path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from lcetaichi.analytic.kkt import DiscreteState, KktModel, NoEquilibrium
+
+__all__ = ["BranchPoint", "Branch", "follow_branch", "switch_on"]
+
+
+@dataclass(frozen=True)
+class BranchPoint:
+    """One converged point: parameter, energy (B0/L0), mid-span deflection (L0), eigenvalue."""
+
+    parameter: float
+    energy: float
+    mid_deflection: float
+    lowest_eigenvalue: float
+    force: float
+
+
+@dataclass
+class Branch:
+    """A followed branch and its critical points (None when not met).
+
+    ``fold``: parameter at the turning point; ``instability``: parameter where the lowest
+    constrained eigenvalue first crosses zero; ``stop_reason`` says why following ended.
+    """
+
+    points: list[BranchPoint] = field(default_factory=list)
+    fold: float | None = None
+    instability: float | None = None
+    eigenvalue_at_fold: float | None = None
+    stop_reason: str = ""
+
+
+def _bordered_solve(K, Rp, tz, tp, rhs_top, rhs_last):
+    n = K.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = K
+    M[:n, n] = Rp
+    M[n, :n] = tz
+    M[n, n] = tp
+    return np.linalg.solve(M, np.concatenate([rhs_top, [rhs_last]]))
+
+
+def follow_branch(model_at: Callable[[float], KktModel], start: DiscreteState, p0: float,
+                  p_end: float, p_scale: float, ds: float = 0.05, ds_max: float = 0.25,
+                  ds_min: float = 1e-5, max_points: int = 400, after_fold: int = 4,
+                  p_bounds: tuple[float, float] = (-np.inf, np.inf)) -> Branch:
+    """Pseudo-arclength continuation from ``start`` (an equilibrium at ``p0``) towards ``p_end``.
+
+    ``model_at(p)`` builds the discrete model at parameter ``p``; ``p_scale`` makes the
+    parameter O(1) in the arclength norm (the angles are weighted by Delta, multipliers not
+    at all).  Stops ``after_fold`` points past a fold, at ``p_end``, when the followed state
+    changes branch (up/down), when the step falls below ``ds_min`` or the parameter leaves
+    ``p_bounds`` (where ``model_at`` is defined).  The angle weights of the norm stay those
+    of the start.
+    """
+    model = model_at(p0)
+    nz = model.size
+    z, lam = model.pack(start)
+    # arclength norm: angles weighted by their element lengths (~ int dtheta^2), other
+    # unknowns (lab nodes or cut positions, O(1)) by one, multipliers not at all
+    weight = np.concatenate([model.metric(z), np.ones(nz - model.n), np.zeros(lam.size)])
+    U = np.concatenate([z, lam])
+    p = float(p0)
+    branch = Branch()
+    sign0 = np.sign(start.mid_deflection)
+    direction = np.sign(p_end - p0) or 1.0
+
+    def residual(U, p):
+        m = model_at(p)
+        return m.residual(U[:nz], U[nz:])
+
+    def jac(U, p):
+        m = model_at(p)
+        r, K = m.kkt(U[:nz], U[nz:])
+        h = 1e-6 * p_scale
+        if p - h < p_bounds[0]:
+            Rp = (residual(U, p + h) - residual(U, p)) / h
+        elif p + h > p_bounds[1]:
+            Rp = (residual(U, p) - residual(U, p - h)) / h
+        else:
+            Rp = (residual(U, p + h) - residual(U, p - h)) / (2 * h)
+        return r, K, Rp
+
+    def correct(U_pred, p_pred, t):
+        """Newton on R = 0 and the arclength condition; (U, p, iterations) or None."""
+        Uc, pc = U_pred.copy(), p_pred
+        for it in range(10):
+            try:
+                r, K, Rp = jac(Uc, pc)
+            except (FloatingPointError, ValueError):
+                return None
+            n_eq = float(np.sum(weight * t[:-1] * (Uc - U_pred)) + t[-1] * (pc - p_pred) / p_scale**2)
+            if not np.all(np.isfinite(r)):
+                return None
+            if np.linalg.norm(r) < 1e-9 and abs(n_eq) < 1e-12:
+                return Uc, pc, it
+            try:
+                step = _bordered_solve(K, Rp, weight * t[:-1], t[-1] / p_scale**2, -r, -n_eq)
+            except np.linalg.LinAlgError:
+                return None
+            Uc = Uc + step[:-1]
+            pc = pc + step[-1]
+        return None
+
+    def tangent(U, p, t_old):
+        _r, K, Rp = jac(U, p)
+        sol = _bordered_solve(K, Rp, weight * t_old[:-1], t_old[-1] / p_scale**2,
+                              np.zeros(K.shape[0]), 1.0)
+        return sol / np.sqrt(np.sum(weight * sol[:-1] ** 2) + (sol[-1] / p_scale) ** 2)
+
+    def lowest(U, p):
+        return model_at(p).state(U[:nz], U[nz:]).lowest_eigenvalue
+
+    def refine_fold(U, p, t, h):
+        """Walk from a point before the fold with steps h, then h/8, until dp/ds changes sign;
+        the fold from a parabola through the last three points, and the eigenvalue there."""
+        for _level in range(2):
+            trail = [(0.0, U, p, t)]
+            s_loc = 0.0
+            for _ in range(40):
+                out = correct(U + h * t[:-1], p + h * t[-1], t)
+                if out is None:
+                    return None
+                U2, p2, _it = out
+                t2 = tangent(U2, p2, t)
+                s_loc += h
+                trail.append((s_loc, U2, p2, t2))
+                if np.sign(t2[-1]) != np.sign(t[-1]):
+                    break
+                U, p, t = U2, p2, t2
+            else:
+                return None
+            h /= 8.0
+        (s0, U0, p0_, _), (s1, U1, p1, _), (s2, U2, p2, _) = (trail + trail)[-3:] if len(trail) < 3 \
+            else trail[-3:]
+        c = np.polyfit([s0, s1, s2], [p0_, p1, p2], 2)
+        s_star = -c[1] / (2 * c[0]) if c[0] != 0 else s1
+        e1, e2 = lowest(U1, p1), lowest(U2, p2)
+        f = (s_star - s1) / (s2 - s1) if s2 != s1 else 0.0
+        return float(np.polyval(c, s_star)), float(e1 + f * (e2 - e1))
+
+    unknowns: list[np.ndarray] = []
+
+    def record(U, p):
+        m = model_at(p)
+        st = m.state(U[:nz], U[nz:])
+        branch.points.append(BranchPoint(p, st.energy, st.mid_deflection, st.lowest_eigenvalue,
+                                         st.force))
+        unknowns.append(U.copy())
+        return st
+
+    record(U, p)
+    _r, K, Rp = jac(U, p)
+    # initial tangent: K dU = -Rp dp, dp = direction
+    dU = np.linalg.solve(K, -Rp)
+    t = np.concatenate([dU, [1.0]]) * direction
+    t /= np.sqrt(np.sum(weight * t[:-1] ** 2) + (t[-1] / p_scale) ** 2)
+    tps, ss = [t[-1]], [0.0]
+    s = 0.0
+    past_fold = None
+    while len(branch.points) < max_points:
+        out = correct(U + ds * t[:-1], p + ds * t[-1], t)
+        if out is None:
+            ds *= 0.5
+            if ds < ds_min:
+                branch.stop_reason = "step size underflow (branch lost)"
+                break
+            continue
+        Uc, pc, it = out
+        t_new = tangent(Uc, pc, t)
+        U_old, p_old, t_old, ds_used = U, p, t, ds
+        U, p, t = Uc, pc, t_new
+        s += ds
+        st = record(U, p)
+        tps.append(t[-1])
+        ss.append(s)
+        if it <= 3:
+            ds = min(ds * 1.4, ds_max)
+        if branch.fold is None and np.sign(tps[-1]) != np.sign(tps[-2]):
+            refined = refine_fold(U_old, p_old, t_old, ds_used / 8.0)
+            if refined is None:
+                branch.fold = _fold_parameter(branch.points[-3:], ss[-3:])
+                lo = branch.points[-2].lowest_eigenvalue
+                hi = branch.points[-1].lowest_eigenvalue
+                branch.eigenvalue_at_fold = 0.5 * (lo + hi)
+            else:
+                branch.fold, branch.eigenvalue_at_fold = refined
+            past_fold = 0
+        if past_fold is not None:
+            past_fold += 1
+            if past_fold >= after_fold:
+                branch.stop_reason = "past the fold"
+                break
+        if np.sign(st.mid_deflection) != sign0:
+            branch.stop_reason = "the state changed branch (up/down)"
+            break
+        if not p_bounds[0] <= p <= p_bounds[1]:
+            branch.stop_reason = "left the parameter's domain"
+            break
+        if (p - p_end) * direction > 0:
+            branch.stop_reason = "reached the end of the parameter range"
+            break
+    else:
+        branch.stop_reason = "point budget exhausted"
+    branch.instability = _refined_crossing(model_at, branch.points, unknowns, nz, tps,
+                                           branch.fold)
+    return branch
+
+
+def _fold_parameter(points: list[BranchPoint], s: list[float]) -> float:
+    """Turning point of p(s) from a quadratic through the last three points."""
+    p = [q.parameter for q in points]
+    if len(p) < 3:
+        return max(p)
+    c = np.polyfit(np.array(s) - s[0], p, 2)
+    if c[0] == 0:
+        return p[1]
+    s_star = -c[1] / (2 * c[0])
+    return float(np.polyval(c, s_star))
+
+
+def _refined_crossing(model_at: Callable[[float], KktModel], points: list[BranchPoint],
+                      unknowns: list[np.ndarray], nz: int, tangents_p: list[float],
+                      fold: float | None, tol: float = 1e-7) -> float | None:
+    """Parameter where the lowest eigenvalue first crosses zero, refined by regula falsi
+    (Illinois) on equilibria solved between the two bracketing branch points.
+
+    A segment that holds the fold (the branch is not a function of the parameter there)
+    returns the fold itself: there the eigenvalue crosses zero.
+    """
+    for k in range(len(points) - 1):
+        a, b = points[k], points[k + 1]
+        if not (a.lowest_eigenvalue > 0 >= b.lowest_eigenvalue):
+            continue
+        pa, pb, ea, eb = a.parameter, b.parameter, a.lowest_eigenvalue, b.lowest_eigenvalue
+        linear = pa + ea / (ea - eb) * (pb - pa)
+        if np.sign(tangents_p[k]) != np.sign(tangents_p[k + 1]) and fold is not None:
+            return float(fold)
+        if pa == pb:
+            return float(linear)
+        side = 0
+        for _ in range(40):
+            p = (pa * eb - pb * ea) / (eb - ea)
+            f = (p - a.parameter) / (b.parameter - a.parameter)
+            U0 = unknowns[k] + f * (unknowns[k + 1] - unknowns[k])
+            try:
+                st = model_at(p).solve(U0[:nz], U0[nz:])
+            except (NoEquilibrium, np.linalg.LinAlgError, ValueError):
+                return float(linear)
+            e = st.lowest_eigenvalue
+            if abs(pb - pa) < tol * max(1.0, abs(p)) or e == 0.0:
+                return float(p)
+            if e > 0:
+                pa, ea = p, e
+                if side == 1:
+                    eb *= 0.5
+                side = 1
+            else:
+                pb, eb = p, e
+                if side == -1:
+                    ea *= 0.5
+                side = -1
+        return float(p)
+    return None
+
+
+def switch_on(model_at: Callable[[float], KktModel], start: DiscreteState, steps: int = 6,
+              min_step: float = 1.0 / 64) -> DiscreteState | None:
+    """Follow ``start`` (an equilibrium of ``model_at(0)``) to ``t = 1``; None if it is lost.
+
+    Natural-parameter steps with a secant predictor, halved on failure; a state that changes
+    branch (sign of the mid-span deflection) counts as lost.
+    """
+    sign0 = np.sign(start.mid_deflection)
+    m0 = model_at(0.0)
+    z, lam = m0.pack(start)
+    t, h = 0.0, 1.0 / steps
+    prev = None
+    while t < 1.0 - 1e-12:
+        h = min(h, 1.0 - t)
+        if prev is not None:
+            zp = z + (z - prev[0]) * h / prev[2]
+            lp = lam + (lam - prev[1]) * h / prev[2]
+        else:
+            zp, lp = z, lam
+        model = model_at(t + h)
+        try:
+            st = model.solve(zp, lp, max_iter=20, stability=False)
+            if np.sign(st.mid_deflection) != sign0:
+                raise NoEquilibrium("changed branch")
+        except NoEquilibrium:
+            h *= 0.5
+            if h < min_step:
+                return None
+            continue
+        z_new, lam_new = model.pack(st)
+        prev = (z, lam, h)
+        z, lam = z_new, lam_new
+        t += h
+        h = min(2 * h, 1.0 / steps)
+    return model_at(1.0).state(z, lam)

@@ -1,0 +1,105 @@
+"""The ``analytic`` command line, driven through its own argparse parser."""
+
+import argparse
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from lcetaichi.analytic.cli import register
+from lcetaichi.analytic.fe_overlay import read_fe_final_shape, read_fe_sweep
+
+
+def _run(*argv):
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    args = parser.parse_args(list(argv))
+    return args.func(args)
+
+
+def _csv(path):
+    with open(path) as fh:
+        return list(csv.DictReader(ln for ln in fh if not ln.startswith("#")))
+
+
+def test_energies_intensity_sweep(tmp_path):
+    assert _run("analytic", "energies", "--mask", "aperture", "--width-um", "400",
+                "--intensities", "0:60:3", "--elements", "40", "--out", str(tmp_path)) == 0
+    rows = _csv(tmp_path / "energies_aperture_intensity.csv")
+    assert len(rows) == 3
+    assert float(rows[0]["energy_up"]) == pytest.approx(float(rows[0]["energy_down"]), rel=1e-8)
+    assert float(rows[2]["energy_up"]) < float(rows[2]["energy_down"])
+    meta = json.loads((tmp_path / "energies_aperture_intensity.json").read_text())
+    assert meta["inputs"]["setup"]["width_um"] == 400.0
+    assert meta["inputs"]["setup"]["prestrain"] == 0.3
+    assert (tmp_path / "energies_aperture_intensity.png").stat().st_size > 0
+
+
+def test_energies_width_sweep(tmp_path):
+    assert _run("analytic", "energies", "--mask", "screen", "--intensity", "60",
+                "--widths", "200:400:2", "--elements", "40", "--out", str(tmp_path)) == 0
+    assert len(_csv(tmp_path / "energies_screen_width.csv")) == 2
+
+
+def test_shapes_with_fe_overlay(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    # an FE-style trajectory: 3 rows of 51 nodes, mid-surface at reference height 15 um
+    X = np.linspace(0, 1000e-6, 51)
+    node_X = np.concatenate([np.stack([X, np.full_like(X, y)], 1) for y in (0, 15e-6, 30e-6)])
+    x = 0.7 * node_X[:, 0]
+    last = np.stack([x, node_X[:, 1] + 200e-6 * np.sin(np.pi * x / 700e-6) ** 2], 1)
+    np.savez_compressed(run / "trajectory.npz", snap_x=np.stack([node_X, last]),
+                        node_X=node_X, mid_surface=np.arange(51, 102))
+    fx, fy = read_fe_final_shape(run)
+    assert fy.max() == pytest.approx(200.0, rel=1e-3)
+    assert fx.max() == pytest.approx(700.0)
+    out = tmp_path / "out"
+    assert _run("analytic", "shapes", "--mask", "aperture", "--width-um", "400", "--intensity",
+                "60", "--run", str(run), "--elements", "40", "--out", str(out)) == 0
+    meta = json.loads((out / "shapes_aperture_400um_60mWcm2.json").read_text())
+    for br in ("up", "down"):
+        st = meta["states"][br]
+        regions = st["small_angle"]["regions"]
+        assert [r["lit"] for r in regions] == [False, True, False]
+        assert all(r["wavelength_material_um"] > 0 for r in regions)
+        assert isinstance(st["large_angle"]["stable"], bool)
+    assert meta["fe_run"] == str(run)
+    assert (out / "shapes_aperture_400um_60mWcm2.png").stat().st_size > 0
+
+
+def test_phase_with_fe_overlay(tmp_path):
+    fe = tmp_path / "fe.csv"
+    fe.write_text("mask,intensity_mW_cm2,width_um,snapped\naperture,45,300,1\naperture,45,500,0\n"
+                  "screen,45,300,1\n")
+    assert read_fe_sweep(fe, "aperture")["snapped"].tolist() == [True, False]
+    assert _run("analytic", "phase", "--mask", "aperture", "--intensities", "0:60:4",
+                "--widths", "200:500:4", "--elements", "30", "--fe", str(fe),
+                "--out", str(tmp_path)) == 0
+    rows = _csv(tmp_path / "phase_aperture.csv")
+    assert len(rows) == 16
+    assert {"width_um", "intensity_mW_cm2", "snap", "lowest_eigenvalue"} <= set(rows[0])
+    dark = [r for r in rows if float(r["intensity_mW_cm2"]) == 0.0]
+    assert all(r["snap"] == "0" for r in dark)
+    meta = json.loads((tmp_path / "phase_aperture.json").read_text())
+    assert meta["inputs"]["initial_state"] == "down"
+    assert meta["island"]["width_min"] is not None
+    assert (tmp_path / "phase_aperture.png").stat().st_size > 0
+
+
+def test_threshold(tmp_path):
+    assert _run("analytic", "threshold", "--mask", "screen", "--width-um", "300",
+                "--offset-um", "2", "--end", "60", "--elements", "40", "--out", str(tmp_path)) == 0
+    meta = json.loads((tmp_path / "threshold_screen_intensity.json").read_text())
+    assert meta["fold"] == pytest.approx(30.3, abs=1.0)
+    assert meta["inputs"]["setup"]["offset_um"] == 2.0
+
+
+def test_laminate_command(tmp_path):
+    table = tmp_path / "free_strip_test.csv"
+    assert _run("analytic", "laminate", "--max", "50", "--step", "5", "--write-table", str(table),
+                "--out", str(tmp_path)) == 0
+    meta = json.loads((tmp_path / "laminate.json").read_text())
+    assert 25 <= meta["peak_intensity_mW_cm2"] <= 50
+    assert table.exists()
