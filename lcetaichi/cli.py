@@ -32,11 +32,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     overrides = (apply_preset(args.preset) if args.preset else []) + list(args.set)
     scene = load_scene(args.scene, overrides)
-    out_dir = Path(args.out) if args.out else Path("runs") / scene.name
+    if args.resume and args.out and Path(args.out) != Path(args.resume):
+        raise LceError(f"--resume {args.resume} and --out {args.out} disagree: a resumed run "
+                         f"continues in its own folder")
+    out_dir = Path(args.resume or args.out or Path("runs") / scene.name)
 
     from lcetaichi.runner import run_scene
 
-    run_scene(scene, out_dir, arch=args.arch, force=args.force)
+    run_scene(scene, out_dir, arch=args.arch, force=args.force, resume=bool(args.resume))
     return 0
 
 
@@ -51,6 +54,8 @@ def _register_run(subparsers: argparse._SubParsersAction) -> None:
                    help="override a scene value, e.g. strip.prestrain=0.1 or stages.0.duration=2.0 "
                         "(VALUE is TOML; repeatable; applied after the preset)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output folder")
+    p.add_argument("--resume", metavar="DIR",
+                   help="continue the killed run in DIR from its checkpoint (same scene and --set)")
     p.set_defaults(func=_cmd_run)
 
 

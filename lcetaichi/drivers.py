@@ -14,11 +14,22 @@ import numpy as np
 
 
 class CisDriver:
-    """Base: nothing changes.  `before_chunk` runs before each chunk of mechanical steps."""
+    """Base: nothing changes.  `before_chunk` runs before each chunk of mechanical steps.
+    `state_keys` names the attributes a checkpoint must keep (scalars or arrays)."""
+
+    state_keys: tuple[str, ...] = ()
 
     def __init__(self, sim, stage):
         self.sim = sim
         self.stage = stage
+
+    def get_state(self) -> dict:
+        return {k: getattr(self, k) for k in self.state_keys}
+
+    def set_state(self, state: dict) -> None:
+        for k in self.state_keys:
+            value = np.asarray(state[k])
+            setattr(self, k, value.item() if value.ndim == 0 else value)
 
     def before_chunk(self, t_stage: float, dt_chunk: float) -> None:
         """t_stage, dt_chunk: mechanical seconds since the stage start, and of the chunk."""

@@ -94,6 +94,9 @@ class Engine:
         self.material = material
         self.mass_scaling = float(mass_scaling)
         self.viscous = material.viscosity > 0.0
+        # On a CPU, force and energy sums run in a fixed order, so runs (and resumed runs) are
+        # bit-reproducible whatever the thread count; a GPU keeps its parallel atomics.
+        self.deterministic = backend.current_arch() == "cpu"
         real = backend.real()
         self.real = real
         N, E = mesh.node_count, mesh.elem_count
@@ -277,14 +280,16 @@ class Engine:
             self.node_f[i] = ti.Vector([0.0, 0.0])
         self.energy_elastic[None] = 0.0
         self.energy_nematic[None] = 0.0
+        ti.loop_config(serialize=self.deterministic)
         for e in range(self.elem_count):
-            w_el, w_nem, w_visc = self.element_forces(e, True)
+            w_el, w_nem, w_visc = self.element_forces(e, not self.deterministic)
             self.energy_elastic[None] += w_el
             self.energy_nematic[None] += w_nem
 
     @ti.kernel
     def compute_kinetic(self):
         self.energy_kinetic[None] = 0.0
+        ti.loop_config(serialize=self.deterministic)
         for i in self.node_v:
             self.energy_kinetic[None] += 0.5 * self.node_mass[i] * self.node_v[i].norm_sqr()
 

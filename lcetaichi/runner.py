@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, backend, measure, output
+from . import __version__, backend, checkpoint, measure, output
 from .drivers import make_driver
 from .engine import (STATUS_INVERTED, STATUS_LOCKUP, STATUS_NONFINITE, Engine, MaterialParams,
                      first_bending_frequency)
@@ -218,16 +218,28 @@ def versions() -> dict:
             "python": platform.python_version()}
 
 
-def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None) -> list[dict]:
-    """Run every stage of the scene; returns one report per stage.  Raises RunError on a
-    blow-up, after restoring the last good state."""
+def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict | None = None,
+               checkpoint_dir: Path | None = None) -> list[dict]:
+    """Run every stage of the scene (from a checkpoint's state when `resume` is given);
+    returns one report per stage.  Raises RunError on a blow-up, after restoring the last good
+    state.  With `checkpoint_dir`, writes a checkpoint every output.checkpoint_steps steps."""
     scene, eng = sim.scene, sim.engine
-    reports = []
-    good = (eng.positions(), eng.node_v.to_numpy(), eng.node_cis.to_numpy(), sim.time_mech)
-    recorder.sample(0, eng.energies(), force_snapshot=True)
-    for k, stage in enumerate(scene.stages):
+    every = scene.output.checkpoint_steps
+    if resume is None:
+        first, reports = 0, []
+        recorder.sample(0, eng.energies(), force_snapshot=True)
+    else:
+        first, reports = int(resume["stage_index"]), list(resume["meta"]["reports"])
+    next_checkpoint = (sim.steps // every + 1) * every if every else None
+    for k in range(first, len(scene.stages)):
+        stage = scene.stages[k]
         driver = make_driver(sim, stage)
         t0 = sim.time_mech
+        if resume is not None and k == first:
+            checkpoint.restore(sim, recorder, resume)
+            driver.set_state(checkpoint.driver_state(resume))
+            t0 = float(resume["stage_t0"])
+        good = (eng.positions(), eng.node_v.to_numpy(), eng.node_cis.to_numpy(), sim.time_mech)
         cap = (scene.dynamics.max_steady * sim.mech_per_second if scene.dynamics.max_steady
                else driver.default_cap(DEFAULT_STEADY_RADIANS / sim.omega1))
         end = t0 + stage.duration * sim.mech_per_second if stage.duration is not None else t0 + cap
@@ -254,6 +266,9 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None) -> list[dict]
             if stage.duration is None and sim.mechanically_steady(energies["kinetic"]) and driver.steady():
                 reached = True
                 break
+            if checkpoint_dir is not None and next_checkpoint is not None and sim.steps >= next_checkpoint:
+                checkpoint.save(checkpoint_dir, sim, recorder, k, t0, reports, driver)
+                next_checkpoint = (sim.steps // every + 1) * every
         recorder.snapshot(k)
         x = eng.positions()
         d = measure.midspan_deflection(sim.mesh, x)
@@ -334,18 +349,23 @@ class LiveOutput:
             self.renderer.finish(sim, recorder)
 
 
-def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: bool = False) -> dict:
+def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: bool = False,
+              resume: bool = False) -> dict:
     """Run a scene end to end and write summary.json, trajectory.npz and (unless
-    output.render = false) frames, latest.png and run.gif into out_dir."""
+    output.render = false) frames, latest.png and run.gif into out_dir.  With resume=True,
+    continue the run whose checkpoint is in out_dir."""
     out_dir = Path(out_dir)
-    _check_out_dir(out_dir, scene, force)
+    state = checkpoint.load(out_dir, scene) if resume else None
+    if not resume:
+        _check_out_dir(out_dir, scene, force)
+        checkpoint.remove(out_dir)
     wall0 = time.perf_counter()
     sim = Simulation(scene, arch=arch)
     recorder = Recorder(sim, scene.output.snapshots)
     live = LiveOutput(out_dir, scene, wall0)
     status, message, reports = "completed", None, []
     try:
-        reports = run_stages(sim, recorder, on_chunk=live)
+        reports = run_stages(sim, recorder, on_chunk=live, resume=state, checkpoint_dir=out_dir)
     except RunError as err:
         status, message = "failed", str(err)
     except KeyboardInterrupt:
@@ -356,6 +376,8 @@ def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: boo
     if live.renderer is not None:
         summary["render_ms_per_frame"] = float(np.mean(live.renderer.ms_per_frame)) if live.renderer.ms_per_frame else None
     write_results(out_dir, summary, recorder)
+    if status == "completed":
+        checkpoint.remove(out_dir)
     if scene.output.render and scene.output.frames > 0:
         from .render import render_run
         render_run(out_dir, frames=scene.output.frames)

@@ -101,6 +101,7 @@ class Output:
     snapshots: int  # snapshots written over the run
     frames: int  # GIF frames (0 = no GIF)
     render: bool  # draw frames and snapshots at all
+    checkpoint_steps: int  # write a checkpoint every this many steps (0 = never)
 
 
 @dataclass(frozen=True)
@@ -475,6 +476,7 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         Key("snapshots", "snapshots", _Number(ge=2, le=10000, integer=True), 40),
         Key("frames", "frames", _Number(ge=0, le=10000, integer=True), 40),
         Key("render", "render", _Flag(), True),
+        Key("checkpoint_steps", "checkpoint_steps", _Number(ge=0, le=1e12, integer=True), 50000),
     ),
 }
 

@@ -1,0 +1,90 @@
+"""Checkpoints: everything a run needs to continue exactly where it was.
+
+A checkpoint (`checkpoint.npz` in the run folder, written atomically) holds the engine state
+(positions, velocities, forces, cis fraction, dissipated energy), the clocks and step count,
+the time step, the stage in progress with its start time and the reports of finished stages,
+the cis driver's own state, and the recorder (trajectory and snapshots so far).  Resuming
+restores all of it, so on the CPU backend a resumed run continues bit for bit as the
+uninterrupted run would have (forces are summed in a fixed order there).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import output
+from .errors import RunError
+
+FILENAME = "checkpoint.npz"
+_TRAJ_LISTS = ("time", "mid_x", "mid_y", "stage", "elastic", "nematic", "kinetic", "dissipated",
+               "residual", "snap_time", "snap_stage")
+_SNAP_LISTS = ("snap_x", "snap_cis")
+
+
+def save(out_dir: Path, sim, recorder, stage: int, t0: float, reports: list, driver) -> None:
+    eng, tr = sim.engine, recorder.traj
+    arrays = {
+        "node_x": eng.node_x.to_numpy(), "node_v": eng.node_v.to_numpy(),
+        "node_f": eng.node_f.to_numpy(), "node_cis": eng.node_cis.to_numpy(),
+        "dissipated": np.array(eng.energy_dissipated[None]),
+        "time_mech": np.array(sim.time_mech), "steps": np.array(sim.steps),
+        "dt": np.array(sim.dt), "stage_index": np.array(stage), "stage_t0": np.array(t0),
+        "recorder_every": np.array(recorder.every), "recorder_count": np.array(recorder.count),
+    }
+    for name in _TRAJ_LISTS:
+        arrays["traj_" + name] = np.array(getattr(tr, name))
+    for name in _SNAP_LISTS:
+        arrays["traj_" + name] = np.array(getattr(tr, name))
+    for key, value in driver.get_state().items():
+        arrays["driver_" + key] = np.asarray(value)
+    meta = {"scene": sim.scene.raw, "reports": reports, "stability": sim.stability}
+    arrays["meta"] = np.array(json.dumps(output._json_safe(meta)))
+    output.write_npz(out_dir / FILENAME, **arrays)
+
+
+def load(out_dir: Path, scene) -> dict:
+    path = Path(out_dir) / FILENAME
+    if not path.exists():
+        raise RunError(f"nothing to resume in {out_dir}: no {FILENAME} (the run finished, or "
+                       f"never wrote a checkpoint: see output.checkpoint_steps)")
+    with np.load(path, allow_pickle=False) as data:
+        state = {k: data[k] for k in data.files}
+    meta = json.loads(str(state.pop("meta")))
+    if meta["scene"] != scene.raw:
+        raise RunError(f"{path} belongs to a different scene than the one given; resume with the "
+                       f"same scene file and --set options")
+    state["meta"] = meta
+    return state
+
+
+def restore(sim, recorder, state: dict) -> None:
+    """Put the engine, clocks and recorder back as they were when the checkpoint was taken."""
+    eng, tr = sim.engine, recorder.traj
+    eng.node_x.from_numpy(state["node_x"])
+    eng.node_v.from_numpy(state["node_v"])
+    eng.node_cis.from_numpy(state["node_cis"])
+    eng.node_f.from_numpy(state["node_f"])
+    eng.energy_dissipated[None] = float(state["dissipated"])
+    sim.time_mech = float(state["time_mech"])
+    sim.steps = int(state["steps"])
+    sim.dt = float(state["dt"])
+    sim.stability = state["meta"]["stability"]
+    recorder.every = int(state["recorder_every"])
+    recorder.count = int(state["recorder_count"])
+    for name in _TRAJ_LISTS:
+        setattr(tr, name, list(state["traj_" + name]))
+    for name in _SNAP_LISTS:
+        setattr(tr, name, list(state["traj_" + name]))
+
+
+def driver_state(state: dict) -> dict:
+    return {k[len("driver_"):]: v for k, v in state.items() if k.startswith("driver_")}
+
+
+def remove(out_dir: Path) -> None:
+    path = Path(out_dir) / FILENAME
+    if path.exists():
+        path.unlink()
