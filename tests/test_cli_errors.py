@@ -87,8 +87,8 @@ def fake_runner(monkeypatch):
     calls = []
     module = types.ModuleType("lcetaichi.runner")
 
-    def run_scene(scene, out_dir, arch="cpu", force=False):
-        calls.append(dict(scene=scene, out_dir=out_dir, arch=arch, force=force))
+    def run_scene(scene, out_dir, arch="cpu", force=False, resume=False):
+        calls.append(dict(scene=scene, out_dir=out_dir, arch=arch, force=force, resume=resume))
         if module.raise_ is not None:
             raise module.raise_
 
