@@ -31,7 +31,8 @@ def save(out_dir: Path, sim, recorder, stage: int, t0: float, reports: list, dri
         "node_f": eng.node_f.to_numpy(), "node_cis": eng.node_cis.to_numpy(),
         "dissipated": np.array(eng.energy_dissipated[None]),
         "time_mech": np.array(sim.time_mech), "steps": np.array(sim.steps),
-        "dt": np.array(sim.dt), "stage_index": np.array(stage), "stage_t0": np.array(t0),
+        "chunks": np.array(sim.chunks),
+        "dt": np.array(sim.dt), "record_steps": np.array(sim.record_steps), "stage_index": np.array(stage), "stage_t0": np.array(t0),
         "recorder_every": np.array(recorder.every), "recorder_count": np.array(recorder.count),
     }
     for name in _TRAJ_LISTS:
@@ -70,8 +71,10 @@ def restore(sim, recorder, state: dict) -> None:
     eng.energy_dissipated[None] = float(state["dissipated"])
     sim.time_mech = float(state["time_mech"])
     sim.steps = int(state["steps"])
+    sim.chunks = int(state["chunks"])
     sim.dt = float(state["dt"])
     sim.stability = state["meta"]["stability"]
+    sim.record_steps = int(state["record_steps"])
     recorder.every = int(state["recorder_every"])
     recorder.count = int(state["recorder_count"])
     for name in _TRAJ_LISTS:

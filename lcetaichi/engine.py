@@ -276,7 +276,7 @@ class Engine:
     @ti.kernel
     def compute_forces(self):
         """Fill node_f with -dU/dx and the elastic/nematic energies (no dissipation)."""
-        for i in self.node_f:
+        for i in range(self.node_count):
             self.node_f[i] = ti.Vector([0.0, 0.0])
         self.energy_elastic[None] = 0.0
         self.energy_nematic[None] = 0.0
@@ -290,7 +290,7 @@ class Engine:
     def compute_kinetic(self):
         self.energy_kinetic[None] = 0.0
         ti.loop_config(serialize=self.deterministic)
-        for i in self.node_v:
+        for i in range(self.node_count):
             self.energy_kinetic[None] += 0.5 * self.node_mass[i] * self.node_v[i].norm_sqr()
 
     @ti.func

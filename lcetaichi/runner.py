@@ -29,6 +29,10 @@ from .stability import stable_time_step
 
 # Records (trajectory samples, steady checks) every this many radians of the first mode.
 RECORD_RADIANS = 0.05
+# Window around a snap's crossing for the energy it releases (radians of the first mode).
+SNAP_WINDOW_RADIANS = 20.0
+# The stability limit is measured again every this many chunks (it moves as the strip deforms).
+RESTEP_CHUNKS = 100
 # A "steady" dark stage with no cap gives up after this many radians of the first mode.
 DEFAULT_STEADY_RADIANS = 400.0
 
@@ -72,17 +76,24 @@ class Simulation:
         self.mech_per_second = scene.light.time_scale / (self.omega1 * scene.light.cis_lifetime)
         self.time_mech = 0.0
         self.steps = 0
+        self.chunks = 0
         self.stress_scale = mat.shear_modulus * self.mesh.node_spacing
         self._lay_initial_state()
-        self.stability = stable_time_step(self.engine)
-        self.dt = scene.mesh.dt_factor * self.stability["dt_limit"]
         self.warnings = []
+        self.update_time_step()
         if scene.mesh.dt_factor > 1.0:
             msg = (f"mesh.dt_factor = {scene.mesh.dt_factor:g} puts the time step above the "
                    f"stability limit ({self.stability['dt_limit']:.3g} s); the run will likely "
                    f"blow up: use mesh.dt_factor <= 1")
             self.warnings.append(msg)
             warnings.warn(msg, RuntimeWarning, stacklevel=2)
+
+    def update_time_step(self) -> None:
+        """Measure the stability limit at the current state and set dt from it.  Done at every
+        stage start: a stage's cis field and the shape it leaves change the fastest frequency
+        (a fully isomerized strip is 25 % shorter, so its elements are too)."""
+        self.stability = stable_time_step(self.engine)
+        self.dt = self.scene.mesh.dt_factor * self.stability["dt_limit"]
         self.record_steps = max(1, int(round(RECORD_RADIANS / self.omega1 / self.dt)))
 
     @property
@@ -239,6 +250,8 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
             checkpoint.restore(sim, recorder, resume)
             driver.set_state(checkpoint.driver_state(resume))
             t0 = float(resume["stage_t0"])
+        elif k > 0:
+            sim.update_time_step()
         good = (eng.positions(), eng.node_v.to_numpy(), eng.node_cis.to_numpy(), sim.time_mech)
         cap = (scene.dynamics.max_steady * sim.mech_per_second if scene.dynamics.max_steady
                else driver.default_cap(DEFAULT_STEADY_RADIANS / sim.omega1))
@@ -250,6 +263,7 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
             eng.advance(n, sim.dt)
             sim.time_mech += n * sim.dt
             sim.steps += n
+            sim.chunks += 1
             status = eng.take_status()
             if status:
                 x, v, c, t = good
@@ -266,6 +280,8 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
             if stage.duration is None and sim.mechanically_steady(energies["kinetic"]) and driver.steady():
                 reached = True
                 break
+            if sim.chunks % RESTEP_CHUNKS == 0:
+                sim.update_time_step()
             if checkpoint_dir is not None and next_checkpoint is not None and sim.steps >= next_checkpoint:
                 checkpoint.save(checkpoint_dir, sim, recorder, k, t0, reports, driver)
                 next_checkpoint = (sim.steps // every + 1) * every
@@ -291,9 +307,17 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
     outcome = measure.snap_outcome(arrays["time"], arrays["mid_deflection"], mesh.thickness, t_start)
     energies = sim.engine.energies()
     volume = mesh.length * mesh.thickness
+    release = None
+    if outcome["snapped"] and outcome["snap_time_s"] is not None:
+        # 20 radians of the first mode: the snap's duration, in physical seconds
+        window = SNAP_WINDOW_RADIANS / sim.omega1 / sim.mech_per_second
+        stored = arrays["energy_elastic"] + arrays["energy_nematic"]
+        release = measure.energy_release(arrays["time"], stored, outcome["snap_time_s"], window)
+        release = release / volume * 1e-3  # J/m^3 -> mJ/cm^3
     summary = {
         "name": scene.name, "status": status, "message": message,
         **outcome,
+        "energy_release_mJ_cm3": release,
         "mid_deflection_um": d * 1e6,
         "length_ratio": measure.length_ratio(mesh, x),
         "thickness_ratio": measure.thickness_ratio(mesh, x),

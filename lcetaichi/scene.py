@@ -16,6 +16,7 @@ import copy
 import difflib
 import math
 import re
+import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,7 +44,14 @@ __all__ = [
 
 
 class SceneError(LceError, ValueError):
-    """An invalid scene file, scene dict or ``--set`` override."""
+    """An invalid scene file, scene dict or ``--set`` override.
+
+    The message is always one printable line: any control or unprintable character that reaches
+    it (from a key name, a ``--set`` argument or the file name) is shown escaped.
+    """
+
+    def __init__(self, message: str):
+        super().__init__(_printable(str(message)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -150,20 +158,76 @@ class Scene:
 
 _ABSENT = object()
 
+_ESCAPES = {"\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+_MAX_SHOWN = 100  # longest value, key or --set argument quoted in a message, in characters
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _escape(c: str) -> str:
+    if c.isprintable():
+        return c
+    if c in _ESCAPES:
+        return _ESCAPES[c]
+    return f"\\u{ord(c):04x}" if ord(c) <= 0xFFFF else f"\\U{ord(c):08x}"
+
+
+def _printable(text: str) -> str:
+    """``text`` with control and other unprintable characters escaped (TOML style): one line."""
+    return text if text.isprintable() else "".join(map(_escape, text))
+
+
+def _clip(text: str, limit: int = _MAX_SHOWN, *, count: bool = True) -> str:
+    """``text`` shortened to about ``limit`` characters (saying how long it was, with ``count``)."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit - 30]}... ({len(text)} characters)" if count else text[:limit - 3] + "..."
+
+
+def _plain(text: str) -> str:
+    """User text (a --set argument, a key) as shown in a message: printable, one line, short."""
+    return _clip(_printable(text))
+
+
+def _key(name: Any) -> str:
+    """One part of a dotted key as shown in messages: bare when TOML allows it, else quoted."""
+    name = str(name)
+    return name if _BARE_KEY.fullmatch(name) and len(name) <= _MAX_SHOWN else _fmt(name)
+
 
 def _fmt(value: Any) -> str:
-    """A value as it would be written in TOML, for messages."""
+    """A value as it would be written in TOML, for messages (long or deep values abridged)."""
+    return _clip(_fmt_full(value, 0), count=False)
+
+
+def _fmt_full(value: Any, depth: int) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        out, size = [], 0
+        for c in value:
+            shown = {"\\": "\\\\", '"': '\\"'}.get(c) or _escape(c)
+            size += len(shown)
+            if size > _MAX_SHOWN - 30:
+                return '"' + "".join(out) + f'..." ({len(value)} characters)'
+            out.append(shown)
+        return '"' + "".join(out) + '"'
     if isinstance(value, float):
         return repr(value)
+    if isinstance(value, int) and value.bit_length() > 200:  # ~60 digits; str() refuses > 4300 digits
+        if value.bit_length() <= 14000:
+            digits = str(abs(value))
+            return f"{'-' if value < 0 else ''}{digits[:20]}... ({len(digits)} digits)"
+        return f"{'-' if value < 0 else ''}(an integer of about {int(value.bit_length() * math.log10(2))} digits)"
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+        if depth >= 4:
+            return "[...]"
+        return "[" + ", ".join(_fmt_full(v, depth + 1) for v in list(value)[:20]) + (", ...]" if len(value) > 20 else "]")
     if isinstance(value, dict):
-        return "{" + ", ".join(f"{k} = {_fmt(v)}" for k, v in value.items()) + "}"
-    return str(value)
+        if depth >= 4:
+            return "{...}"
+        items = [f"{_key(k)} = {_fmt_full(v, depth + 1)}" for k, v in list(value.items())[:20]]
+        return "{" + ", ".join(items) + (", ...}" if len(value) > 20 else "}")
+    return _printable(str(value))
 
 
 def _to_si(value: float, scale: float) -> float:
@@ -209,7 +273,7 @@ class _Where:
     allowed: str | None = None  # replaces what a failure at exactly this key says is allowed
 
     def child(self, sub: str | int) -> _Where:
-        return _Where(self.ctx, f"{self.key}.{sub}" if self.key else str(sub))
+        return _Where(self.ctx, f"{self.key}.{_key(sub)}" if self.key else _key(sub))
 
     def allowing(self, allowed: str) -> _Where:
         return _Where(self.ctx, self.key, allowed)
@@ -235,7 +299,7 @@ class _Where:
         origin = self.ctx.override_of(key)
         if origin is not None:
             text += f" (from --set {origin})"
-        hint = _suggest(name, valid)
+        hint = _suggest(name, valid) if len(name) <= _MAX_SHOWN else None
         if hint is not None:
             text += f" (did you mean {self.child(hint).key}?)"
         text += f"; valid keys in [{self.key}]: {', '.join(valid)}"
@@ -276,14 +340,25 @@ class _Number:
         if not self.integer:
             try:
                 value = float(value)
-            except OverflowError:
-                value = math.inf
+            except OverflowError:  # an integer beyond the largest float
+                where.fail(value, "is out of range (too large for a float)", self.range_text())
             if not math.isfinite(value):
                 where.fail(value, "is not a finite number", self.range_text())
         if ((self.gt is not None and not value > self.gt) or (self.ge is not None and not value >= self.ge)
                 or (self.lt is not None and not value < self.lt) or (self.le is not None and not value <= self.le)):
             where.fail(value, "is out of range", self.range_text())
-        return value, (value if self.integer else _to_si(value, self.scale))
+        if self.integer:
+            return value, value
+        si = _to_si(value, self.scale)
+        # A value in range in the file's units can still overflow to inf or underflow to 0 in SI.
+        if not math.isfinite(si):
+            where.fail(value, "is out of range (too large: it overflows once converted to SI units)",
+                       self.range_text())
+        # Subnormal counts as underflow too: with flush-to-zero (set by some numeric libraries) it is 0.
+        if value != 0 and abs(si) < sys.float_info.min:
+            where.fail(value, "is out of range (too small: it underflows once converted to SI units)",
+                       self.range_text())
+        return value, si
 
 
 class _Choice:
@@ -322,17 +397,21 @@ class _Flag:
 
 class _Name:
     PATTERN = re.compile(r"[A-Za-z0-9._-]+")
+    MAX_LENGTH = 128  # a folder name: well under the 255 bytes file systems allow
 
     def accepts(self, value: Any) -> bool:
         return isinstance(value, str)
 
     def describe(self) -> str:
-        return 'a plain name of letters, digits, ".", "_" and "-" (no "/", no "..")'
+        return (f'a plain name of letters, digits, ".", "_" and "-" (no "/", no ".."), '
+                f"at most {self.MAX_LENGTH} characters")
 
     def convert(self, value: Any, where: _Where) -> tuple[Any, Any]:
         # The name becomes the default output folder runs/<name>: it must stay inside runs/.
         if not self.PATTERN.fullmatch(value) or ".." in value or value == ".":
             where.fail(value, "is not a valid name", self.describe())
+        if len(value) > self.MAX_LENGTH:
+            where.fail(value, "is too long", self.describe())
         return value, value
 
 
@@ -377,13 +456,20 @@ class _Intervals:
                   and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pair))
             if not ok:
                 at.fail(pair, "is not a valid interval", self.pair_text())
-            a, b = float(pair[0]), float(pair[1])
+            try:
+                a, b = float(pair[0]), float(pair[1])
+            except OverflowError:  # an integer beyond the largest float
+                a = b = math.inf
             if not (math.isfinite(a) and math.isfinite(b)):
                 at.fail(pair, "is not a valid interval (not finite)", self.pair_text())
             if not a < b:
                 at.fail(pair, "is not a valid interval (a >= b)", self.pair_text())
+            sa, sb = _to_si(a, self.scale), _to_si(b, self.scale)
+            if not (math.isfinite(sa) and math.isfinite(sb) and sa < sb):
+                at.fail(pair, "is not a valid interval (a >= b once converted to SI units: the values are "
+                              "too small or too large)", self.pair_text())
             raw.append([a, b])
-            si.append((_to_si(a, self.scale), _to_si(b, self.scale)))
+            si.append((sa, sb))
         return raw, tuple(si)
 
 
@@ -463,7 +549,7 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         # Above the stable limit is allowed on purpose (stability studies); the engine warns.
         Key("dt_factor", "dt_factor", _Number(gt=0, le=10), 0.5),
         Key("float_bits", "float_bits", _Choice([32, 64]), 64),
-        Key("aspect", "aspect", _Number(ge=0.25, le=8), 1.0),
+        Key("aspect", "aspect", _Number(ge=0.25, le=8), 2.0),
     ),
     "light": (
         Key("saturation_intensity_mW_cm2", "saturation_intensity", _Number(gt=0, **MW_CM2), 16.0),
@@ -613,7 +699,7 @@ def _read_stages(value: Any, where: _Where) -> tuple[list, list]:
 
 def _default_name(stem: str | None) -> str:
     name = re.sub(r"[^A-Za-z0-9._-]", "_", stem or "").replace("..", "_").lstrip(".")
-    return name or "scene"
+    return name[:_Name.MAX_LENGTH] or "scene"
 
 
 _SECTION_CHECKS = {"strip": _check_strip, "material": _check_material}
@@ -624,11 +710,11 @@ _TOP_LEVEL = [*_SECTIONS, *(k.name for k in TOP_KEYS)]
 def _unknown_top(ctx: _Context, name: str, value: Any) -> NoReturn:
     """An unknown top-level key or section (tables and arrays are taken for sections)."""
     text = f"{ctx.source}: unknown "
-    text += f"section [{name}]" if isinstance(value, (dict, list)) else f"key {name}"
+    text += f"section [{_key(name)}]" if isinstance(value, (dict, list)) else f"key {_key(name)}"
     origin = ctx.override_of(name)
     if origin is not None:
         text += f" (from --set {origin})"
-    hint = _suggest(name, _TOP_LEVEL)
+    hint = _suggest(name, _TOP_LEVEL) if len(name) <= _MAX_SHOWN else None
     if hint is not None:
         text += f" (did you mean {f'[{hint}]' if hint in _SECTIONS else hint}?)"
     text += "; valid sections: " + ", ".join(f"[{s}]" for s in _SECTIONS[:-1]) + ", [[stages]]; "
@@ -669,11 +755,25 @@ def _build(data: dict, ctx: _Context, path: Path | None, default_stem: str | Non
 # Overrides
 
 
+def _value_error_text(error: ValueError) -> str:
+    if "digits" in str(error):
+        return f"an integer has more than {sys.get_int_max_str_digits()} digits"
+    return _plain(" ".join(str(error).split())) or "unreadable value"
+
+
 def _parse_value(text: str) -> Any:
+    """A --set value as TOML; text that is not a TOML value is taken as a string.
+
+    Raises ValueError for TOML that cannot be read at all (nested too deeply, huge integers).
+    """
     try:
         parsed = tomllib.loads("v = " + text)
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise ValueError("the value is nested too deeply") from None
+    except ValueError as e:  # tomllib lets int() refuse integers of more than 4300 digits
+        raise ValueError(_value_error_text(e)) from None
     return parsed["v"] if list(parsed) == ["v"] else text
 
 
@@ -684,7 +784,7 @@ def _apply_overrides(data: dict, overrides: Iterable[str], source: str) -> froze
     keys = set()
     for item in overrides:
         def fail(problem: str) -> NoReturn:
-            raise SceneError(f"{source}: --set {item}: {problem}")
+            raise SceneError(f"{source}: --set {_plain(str(item))}: {problem}")
 
         if not isinstance(item, str) or "=" not in item:
             fail("expected KEY=VALUE, e.g. strip.prestrain=0.1")
@@ -693,14 +793,18 @@ def _apply_overrides(data: dict, overrides: Iterable[str], source: str) -> froze
         parts = key.split(".")
         if not all(parts):
             fail(f"{_fmt(key)} is not a dotted key, e.g. strip.prestrain or stages.0.duration")
-        value = _parse_value(text.strip())
+        try:
+            value = _parse_value(text.strip())
+        except ValueError as e:
+            fail(f"the value is not valid TOML: {e}")
         node: Any = data
         path: list[str] = []
         for depth, part in enumerate(parts):
             last = depth == len(parts) - 1
             if isinstance(node, list):
-                if not part.isdigit() or int(part) > len(node):
-                    fail(f"{'.'.join(path)} index {part} is not valid: must be an integer from 0 to "
+                # isascii: str.isdigit accepts "²" and other digits int() refuses; len: int() refuses huge ones.
+                if not (part.isascii() and part.isdigit()) or len(part) > 9 or int(part) > len(node):
+                    fail(f"{'.'.join(path)} index {_plain(part)} is not valid: must be an integer from 0 to "
                          f"{len(node)} ({len(node)} appends one)")
                 part = str(int(part))
                 index = int(part)
@@ -714,11 +818,11 @@ def _apply_overrides(data: dict, overrides: Iterable[str], source: str) -> froze
                 elif node.get(part) is None:
                     node[part] = [] if node is data and part == "stages" else {}
             else:
-                fail(f"{'.'.join(path)} is not a table, so it has no key {part}")
-            path.append(part)
+                fail(f"{'.'.join(path)} is not a table, so it has no key {_key(part)}")
+            path.append(_key(part))
             if not last:
                 node = node[int(part)] if isinstance(node, list) else node[part]
-        keys.add(".".join(path))
+        keys.add(".".join(path))  # as messages show it (see _Where.child)
     return frozenset(keys)
 
 
@@ -733,7 +837,10 @@ def scene_from_dict(data: Mapping[str, Any], source: str = "<dict>", overrides: 
     """
     if not isinstance(data, Mapping):
         raise SceneError(f"{source}: a scene must be a table, not {_type_name(data)}")
-    data = copy.deepcopy(dict(data))
+    try:
+        data = copy.deepcopy(dict(data))
+    except RecursionError:
+        raise SceneError(f"{source}: the scene is nested too deeply") from None
     overridden = _apply_overrides(data, overrides, source)
     return _build(data, _Context(source, overridden), None, None)
 
@@ -754,5 +861,9 @@ def load_scene(path: str | Path, overrides: Iterable[str] = ()) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{source}: malformed TOML: {e}") from None
+    except RecursionError:  # tomllib reads arrays and inline tables recursively
+        raise SceneError(f"{source}: malformed TOML: arrays or inline tables nested too deeply") from None
+    except ValueError as e:  # tomllib lets int() refuse integers of more than 4300 digits
+        raise SceneError(f"{source}: malformed TOML: {_value_error_text(e)}") from None
     overridden = _apply_overrides(data, overrides, source)
     return _build(data, _Context(source, overridden), path, path.stem)

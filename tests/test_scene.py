@@ -52,7 +52,7 @@ def test_defaults_in_si():
     assert (s.material.gent_jm, s.material.density, s.material.coupling, s.material.viscosity) == (30.0, 1100.0, 1.27, 0.0)
     assert (s.dynamics.mass_damping_ratio, s.dynamics.mass_scaling, s.dynamics.steady_tolerance) == (1.0, 1.0, 1e-6)
     assert s.dynamics.max_steady is None
-    assert (s.mesh.rows, s.mesh.dt_factor, s.mesh.float_bits) == (4, 0.5, 64)
+    assert (s.mesh.rows, s.mesh.dt_factor, s.mesh.float_bits, s.mesh.aspect) == (4, 0.5, 64, 2.0)
     assert s.light.saturation_intensity == pytest.approx(160.0)  # 16 mW/cm^2 = 160 W/m^2
     assert s.light.penetration_depth == pytest.approx(4.5e-6)
     assert (s.light.time_scale, s.light.cis_lifetime, s.light.column_width) == (300.0, 1.0, None)
