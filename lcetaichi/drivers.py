@@ -2,10 +2,12 @@
 comes from; a stage picks one driver:
 
 - `PrescribedCis`: the stage's `cis_fraction` (uniform, or linear through the reference
-  thickness from the bottom face to the top face), set once at the stage start;
-- `HeldCis`: a dark stage with no light model in the scene keeps the field as it is.
-
-The light model (attenuation + isomerization ODE) plugs in here as a further driver.
+  thickness from the bottom face to the top face), ramped in over the stage's first
+  `PRESCRIBED_RAMP_RADIANS` of the first bending mode (switched on at once, a large cis
+  fraction would deform the strip faster than the time step is re-measured);
+- `lcetaichi.light.LightDriver`: every other stage - light attenuated through the deformed
+  mesh and the isomerization ODE; a dark stage relaxes the cis field thermally;
+- `HeldCis`: keeps the field as it is (used only if the light module is absent).
 """
 
 from __future__ import annotations
@@ -46,11 +48,33 @@ class HeldCis(CisDriver):
     pass
 
 
+PRESCRIBED_RAMP_RADIANS = 2.0
+
+
 class PrescribedCis(CisDriver):
+    state_keys = ("done",)
+
     def __init__(self, sim, stage):
         super().__init__(sim, stage)
-        sim.engine.set_cis(prescribed_cis(sim.mesh, stage.cis_fraction))
-        sim.engine.compute_forces()
+        self.start = sim.engine.node_cis.to_numpy()
+        self.target = prescribed_cis(sim.mesh, stage.cis_fraction)
+        self.ramp = PRESCRIBED_RAMP_RADIANS / sim.omega1  # mechanical seconds
+        if stage.duration is not None:  # a short stage still reaches its prescribed value
+            self.ramp = min(self.ramp, 0.5 * stage.duration * sim.mech_per_second)
+        self.done = False
+        if self.ramp <= sim.dt * sim.record_steps:  # shorter than a chunk: set it at once
+            self.before_chunk(0.0, self.ramp)
+
+    def before_chunk(self, t_stage: float, dt_chunk: float) -> None:
+        if self.done:
+            return
+        f = min(1.0, (t_stage + dt_chunk) / self.ramp)
+        self.sim.engine.set_cis(self.start + f * (self.target - self.start))
+        self.sim.engine.compute_forces()
+        self.done = f >= 1.0
+
+    def steady(self) -> bool:
+        return self.done
 
 
 def prescribed_cis(mesh, cis_fraction) -> np.ndarray:

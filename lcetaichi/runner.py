@@ -31,8 +31,13 @@ from .stability import stable_time_step
 RECORD_RADIANS = 0.05
 # Window around a snap's crossing for the energy it releases (radians of the first mode).
 SNAP_WINDOW_RADIANS = 20.0
-# The stability limit is measured again every this many chunks (it moves as the strip deforms).
+# The stability limit is measured again every this many chunks (it moves as the strip deforms),
+# and whenever the shortest node spacing has shrunk by RESTEP_SHRINK since the last measurement.
 RESTEP_CHUNKS = 100
+RESTEP_SHRINK = 0.03
+# Chunks are at least this many steps (short strips' record interval is a handful of steps,
+# and per-chunk work would dominate).
+MIN_RECORD_STEPS = 32
 # A "steady" dark stage with no cap gives up after this many radians of the first mode.
 DEFAULT_STEADY_RADIANS = 400.0
 
@@ -94,7 +99,16 @@ class Simulation:
         (a fully isomerized strip is 25 % shorter, so its elements are too)."""
         self.stability = stable_time_step(self.engine)
         self.dt = self.scene.mesh.dt_factor * self.stability["dt_limit"]
-        self.record_steps = max(1, int(round(RECORD_RADIANS / self.omega1 / self.dt)))
+        self.record_steps = max(MIN_RECORD_STEPS, int(round(RECORD_RADIANS / self.omega1 / self.dt)))
+        self.spacing_at_measure = self.min_spacing(self.engine.positions())
+
+    def min_spacing(self, x: np.ndarray) -> float:
+        """Shortest distance between grid-neighbour nodes: the fastest mode follows it."""
+        gx, gy = self.mesh.grid_shape
+        g = x.reshape(gy, gx, 2)
+        along = np.hypot(*np.diff(g, axis=1).reshape(-1, 2).T).min()
+        across = np.hypot(*np.diff(g, axis=0).reshape(-1, 2).T).min()
+        return float(min(along, across))
 
     @property
     def time(self) -> float:
@@ -274,13 +288,15 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
                 raise RunError(diagnose(status, sim))
             energies = eng.energies()
             recorder.sample(k, energies)
-            good = (eng.positions(), eng.node_v.to_numpy(), eng.node_cis.to_numpy(), sim.time_mech)
+            x_now = eng.positions()
+            good = (x_now, eng.node_v.to_numpy(), eng.node_cis.to_numpy(), sim.time_mech)
             if on_chunk is not None:
                 on_chunk(sim, recorder)
             if stage.duration is None and sim.mechanically_steady(energies["kinetic"]) and driver.steady():
                 reached = True
                 break
-            if sim.chunks % RESTEP_CHUNKS == 0:
+            if (sim.chunks % RESTEP_CHUNKS == 0
+                    or sim.min_spacing(x_now) < (1.0 - RESTEP_SHRINK) * sim.spacing_at_measure):
                 sim.update_time_step()
             if checkpoint_dir is not None and next_checkpoint is not None and sim.steps >= next_checkpoint:
                 checkpoint.save(checkpoint_dir, sim, recorder, k, t0, reports, driver)

@@ -552,8 +552,8 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         Key("aspect", "aspect", _Number(ge=0.25, le=8), 2.0),
     ),
     "light": (
-        Key("saturation_intensity_mW_cm2", "saturation_intensity", _Number(gt=0, **MW_CM2), 16.0),
-        Key("penetration_depth_um", "penetration_depth", _Number(gt=0, **UM), 4.5),
+        Key("saturation_intensity_mW_cm2", "saturation_intensity", _Number(gt=0, **MW_CM2), 16.4),
+        Key("penetration_depth_um", "penetration_depth", _Number(gt=0, **UM), 4.56),
         Key("time_scale", "time_scale", _Number(gt=0), 300.0),
         Key("cis_lifetime_s", "cis_lifetime", _Number(gt=0, **SECONDS), 1.0),
         Key("column_width_um", "column_width", _Number(gt=0, **UM)),

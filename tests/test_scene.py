@@ -53,8 +53,8 @@ def test_defaults_in_si():
     assert (s.dynamics.mass_damping_ratio, s.dynamics.mass_scaling, s.dynamics.steady_tolerance) == (1.0, 1.0, 1e-6)
     assert s.dynamics.max_steady is None
     assert (s.mesh.rows, s.mesh.dt_factor, s.mesh.float_bits, s.mesh.aspect) == (4, 0.5, 64, 2.0)
-    assert s.light.saturation_intensity == pytest.approx(160.0)  # 16 mW/cm^2 = 160 W/m^2
-    assert s.light.penetration_depth == pytest.approx(4.5e-6)
+    assert s.light.saturation_intensity == pytest.approx(164.0)  # 16.4 mW/cm^2 = 164 W/m^2
+    assert s.light.penetration_depth == pytest.approx(4.56e-6)
     assert (s.light.time_scale, s.light.cis_lifetime, s.light.column_width) == (300.0, 1.0, None)
     assert (s.output.snapshots, s.output.frames, s.output.render) == (40, 40, True)
     # No stages: one dark stage that runs until steady.

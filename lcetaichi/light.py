@@ -1,0 +1,760 @@
+"""Light: column-wise attenuation through the deformed mesh, and the isomerization ODE.
+
+Attenuation (SPEC section 3, Corbett-Warner with non-absorbing cis isomers).  Light travels
+upward (+y).  Along a vertical ray  dI/ds = -I n_t / d,  d the penetration depth of all-trans
+material, n_t the trans fraction.
+
+Geometry.  Each Q9 element is cut into 8 linear sub-triangles through its 9 nodes (2 x 2
+sub-quads, each split along one diagonal), and n_t (like any nodal field) is interpolated
+linearly inside each sub-triangle.  The lab frame is cut into vertical columns of width w
+(default: half an element's width along the strip, about one node spacing; scene key
+light.column_width_um overrides it).  Sub-triangles are binned into every column their
+x-extent overlaps (count, prefix sum, fill, sort within each bin: cost proportional to the
+number of elements, no columns x elements loop, and sums in a fixed order, so a run is
+bit-reproducible).
+
+Each node reads the ray through its own x (its column's bin holds every sub-triangle that ray
+can meet): it sums every crossing of that ray below it, bottom to top, so a strip that overhangs
+itself attenuates twice.  Reading the ray through the node itself (not the column centre
+line) keeps a tilted strip's lit face exact: with a centre-line ray a node half a column away
+from the centre would sit at the wrong depth by (w/2) tan(slope), about one penetration depth at
+65 degrees.  The column width therefore sets only the bin sizes (speed), not the accuracy.
+A ray that runs exactly along a vertical triangle edge (every grid line of a flat strip) is
+taken once, from the triangles to its right (half-open rule); a node on the strip's right end
+has no triangle to its right, so the left-hand limit is computed too and the larger optical depth
+kept.
+
+Two ways to get the intensity at the nodes from a configuration:
+  `compute_beer`   given n_t at the nodes, exp(-int n_t ds / d) with n_t linear in each
+                   sub-triangle (exact integral).  The time-resolved path (LightDriver).
+  `compute_steady` the exact steady Corbett-Warner march: n_t = 1 / (1 + I/I_s) is taken from
+                   the local intensity, not from the nodes, and each crossing segment is
+                   integrated in closed form,  ln I + I/I_s  drops by ds / d  (all-trans
+                   material that may not isomerize: Beer's law; a segment that straddles the
+                   material-mask edge uses its mean activity g, see `_segment`).  Along a ray
+                   through material of one kind the result depends only on the total path
+                   length below the node, so no sorting is needed; a ray through both kinds is
+                   marched in height order.  The quasi-static steady solver (`solve_steady`).
+
+Isomerization (eq. 3):  dn_t/dt = -Gamma I n_t + (1 - n_t)/tau,  I_s = 1 / (Gamma tau).
+For a step of constant I it is solved exactly,
+    n_t(t + dt) = n_inf + (n_t - n_inf) exp(-(1 + I/I_s) dt / tau),  n_inf = 1 / (1 + I/I_s),
+unconditionally stable, and n_t stays in [0, 1] for any dt and I.  Nodes that the material
+mask excludes have Gamma = 0 (they relax towards trans and absorb as trans).  The engine's
+coupling reads node_cis = 1 - n_t, so the fields here operate on node_cis directly.
+"""
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from . import backend, masks, measure
+from .drivers import CisDriver
+from .errors import RunError
+
+FAR = masks.FAR
+# Interval slots for lab and material masks (a scene's intervals list is shorter than this).
+MAX_INTERVALS = 64
+
+
+def sub_triangles(elem_nodes: np.ndarray) -> np.ndarray:
+    """(8 E, 3) node indices: each Q9 element (local node p + 3 q) as 8 linear triangles.
+
+    Sub-quad (p, q), p, q in {0, 1}, with corners a = (p, q), b = (p+1, q), c = (p+1, q+1),
+    e = (p, q+1) is split along the diagonal that runs through the element's middle node, so
+    the split is symmetric under the mesh's left-right mirror.
+    """
+    tris = []
+    for q in range(2):
+        for p in range(2):
+            a, b = p + 3 * q, p + 1 + 3 * q
+            c, e = p + 1 + 3 * (q + 1), p + 3 * (q + 1)
+            if (p + q) % 2 == 0:  # diagonal a-c passes through the middle node (local 4)
+                tris += [(a, b, c), (a, c, e)]
+            else:  # diagonal b-e passes through it
+                tris += [(a, b, e), (b, c, e)]
+    local = np.array(tris, dtype=np.int64)  # (8, 3)
+    return elem_nodes[:, local].reshape(-1, 3).astype(np.int32)
+
+
+def default_column_width(mesh) -> float:
+    """Half the smallest element width along the strip (about one node spacing)."""
+    return 0.5 * mesh.elem_size[0]
+
+
+@ti.data_oriented
+class LightModel:
+    """Fields and kernels of the light for one mesh (positions and cis come in as fields).
+
+    Fields:
+      tri_nodes      (8E, 3) i32, sub-triangle node indices
+      node_intensity (N,) real, intensity reaching each node [W/m^2]
+      node_active    (N,) real, 1 where the material may isomerize (material mask), else 0
+      node_cis_work  (N,) real, steady cis fraction from `compute_steady`
+      x_work         (N,) vec2 real, scratch positions [m] (straightened strip, tests)
+      lab_iv, mat_iv (MAX_INTERVALS,) vec2 real, lit lab / isomerizable reference intervals [m]
+      col_count, col_start, col_cursor (C,) i32, column bins;  bin_tri (B,) i32
+    """
+
+    def __init__(self, mesh, column_width: float | None = None):
+        real = backend.real()
+        self.real = real
+        self.mesh = mesh
+        self.eps = 1e-13 if backend.real() == ti.f64 else 2e-6
+        tri = sub_triangles(mesh.elem_nodes)
+        self.tri_count = int(tri.shape[0])
+        self.node_count = int(mesh.node_count)
+        self.column_width = float(column_width) if column_width else default_column_width(mesh)
+        if not self.column_width > 0.0:
+            raise ValueError(f"column width must be positive, got {self.column_width}")
+        N = self.node_count
+        self.tri_nodes = ti.field(ti.i32, shape=(self.tri_count, 3))
+        self.tri_nodes.from_numpy(tri)
+        self.node_intensity = ti.field(real, shape=N)
+        self.node_active = ti.field(real, shape=N)
+        self.node_cis_work = ti.field(real, shape=N)
+        self.x_work = ti.Vector.field(2, real, shape=N)
+        self.X_ref = ti.Vector.field(2, real, shape=N)
+        self.X_ref.from_numpy(mesh.node_X.astype(np.float64))
+        self.lab_iv = ti.Vector.field(2, real, shape=MAX_INTERVALS)
+        self.lab_iv_count = ti.field(ti.i32, shape=())
+        self.mat_iv = ti.Vector.field(2, real, shape=MAX_INTERVALS)
+        self.mat_iv_count = ti.field(ti.i32, shape=())
+        self.extent = ti.field(real, shape=2)
+        self.bin_total = ti.field(ti.i32, shape=())
+        self.residual = ti.field(real, shape=())
+        self.cis_max = ti.field(real, shape=())
+        self.mixed_rays = ti.field(ti.i32, shape=())
+        # bins: sized for three times the strip's length and twice the flat strip's fill;
+        # grown (new fields, passed to the kernels as arguments) if a configuration needs more
+        self._alloc_columns(int(math.ceil(3.0 * max(mesh.length, mesh.thickness) / self.column_width)) + 8)
+        self._alloc_bins(4 * self.tri_count + 64)
+        self.set_lab_intervals(None)
+        self.set_material_intervals(None)
+        self.node_intensity.fill(0.0)
+        self.x0 = 0.0
+        self.ncols = 0
+
+    # ---- allocation and masks --------------------------------------------------------
+    def _alloc_columns(self, n: int) -> None:
+        self.col_capacity = int(n)
+        self.col_count = ti.field(ti.i32, shape=self.col_capacity)
+        self.col_start = ti.field(ti.i32, shape=self.col_capacity)
+        self.col_cursor = ti.field(ti.i32, shape=self.col_capacity)
+
+    def _alloc_bins(self, n: int) -> None:
+        self.bin_capacity = int(n)
+        self.bin_tri = ti.field(ti.i32, shape=self.bin_capacity)
+
+    @staticmethod
+    def _intervals_array(intervals) -> np.ndarray:
+        iv = np.array([(-FAR, FAR)] if intervals is None else intervals, dtype=np.float64).reshape(-1, 2)
+        if len(iv) > MAX_INTERVALS:
+            raise ValueError(f"at most {MAX_INTERVALS} mask intervals are supported, got {len(iv)}")
+        out = np.zeros((MAX_INTERVALS, 2))
+        out[:len(iv)] = iv
+        return out, len(iv)
+
+    def set_lab_intervals(self, intervals) -> None:
+        """Lit lab-frame intervals [m] (None: the whole lab)."""
+        arr, n = self._intervals_array(intervals)
+        self.lab_iv.from_numpy(arr)
+        self.lab_iv_count[None] = n
+
+    def set_material_intervals(self, intervals) -> None:
+        """Reference-X intervals [m] where the material may isomerize (None: everywhere)."""
+        arr, n = self._intervals_array(intervals)
+        self.mat_iv.from_numpy(arr)
+        self.mat_iv_count[None] = n
+        self.node_active.from_numpy(masks.in_intervals(self.mesh.node_X[:, 0], intervals))
+
+    def set_illumination(self, illumination: masks.Illumination, t: float) -> None:
+        self.set_lab_intervals(illumination.lab_intervals(t))
+        self.set_material_intervals(illumination.material_intervals(t))
+
+    # ---- binning ---------------------------------------------------------------------
+    @ti.kernel
+    def compute_extent(self, x: ti.template()):
+        self.extent[0] = FAR
+        self.extent[1] = -FAR
+        for i in x:
+            ti.atomic_min(self.extent[0], x[i][0])
+            ti.atomic_max(self.extent[1], x[i][0])
+
+    @ti.func
+    def tri_column_range(self, x: ti.template(), t, x0, w, ncols):
+        a, b, c = x[self.tri_nodes[t, 0]][0], x[self.tri_nodes[t, 1]][0], x[self.tri_nodes[t, 2]][0]
+        lo = ti.min(a, ti.min(b, c))
+        hi = ti.max(a, ti.max(b, c))
+        k0 = ti.max(0, ti.cast(ti.floor((lo - x0) / w), ti.i32))
+        k1 = ti.min(ncols - 1, ti.cast(ti.floor((hi - x0) / w), ti.i32))
+        return k0, k1
+
+    @ti.kernel
+    def count_bins(self, x: ti.template(), col_count: ti.template(), x0: float, w: float, ncols: ti.i32):
+        for k in range(ncols):
+            col_count[k] = 0
+        for t in range(self.tri_count):
+            k0, k1 = self.tri_column_range(x, t, x0, w, ncols)
+            for k in range(k0, k1 + 1):
+                ti.atomic_add(col_count[k], 1)
+
+    @ti.kernel
+    def prefix_bins(self, col_count: ti.template(), col_start: ti.template(),
+                    col_cursor: ti.template(), ncols: ti.i32):
+        self.bin_total[None] = 0
+        ti.loop_config(serialize=True)
+        for k in range(ncols):
+            s = self.bin_total[None]
+            col_start[k] = s
+            col_cursor[k] = s
+            self.bin_total[None] = s + col_count[k]
+
+    @ti.kernel
+    def fill_bins(self, x: ti.template(), col_cursor: ti.template(), bin_tri: ti.template(),
+                  x0: float, w: float, ncols: ti.i32):
+        for t in range(self.tri_count):
+            k0, k1 = self.tri_column_range(x, t, x0, w, ncols)
+            for k in range(k0, k1 + 1):
+                s = ti.atomic_add(col_cursor[k], 1)
+                bin_tri[s] = t
+
+    @ti.kernel
+    def sort_bins(self, col_start: ti.template(), col_count: ti.template(), bin_tri: ti.template(),
+                  ncols: ti.i32):
+        """Sort each column's triangles by index (insertion sort; bins are short): the fill
+        order depends on thread timing, and sums in a fixed order make runs bit-reproducible."""
+        for k in range(ncols):
+            s0 = col_start[k]
+            for a in range(s0 + 1, s0 + col_count[k]):
+                t = bin_tri[a]
+                b = a - 1
+                while b >= s0 and bin_tri[b] > t:
+                    bin_tri[b + 1] = bin_tri[b]
+                    b -= 1
+                bin_tri[b + 1] = t
+
+    def bin(self, x) -> None:
+        """Bin the sub-triangles of configuration `x` (a vec2 field) into lab columns."""
+        w = self.column_width
+        self.compute_extent(x)
+        lo, hi = float(self.extent[0]), float(self.extent[1])
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise RunError("light: node positions are not finite")
+        x0 = lo - 0.5 * w
+        ncols = int(math.floor((hi - x0) / w)) + 2
+        if ncols > self.col_capacity:
+            self._alloc_columns(int(1.5 * ncols) + 8)
+        self.count_bins(x, self.col_count, x0, w, ncols)
+        self.prefix_bins(self.col_count, self.col_start, self.col_cursor, ncols)
+        total = int(self.bin_total[None])
+        if total > self.bin_capacity:
+            self._alloc_bins(int(1.5 * total) + 64)
+        self.fill_bins(x, self.col_cursor, self.bin_tri, x0, w, ncols)
+        self.sort_bins(self.col_start, self.col_count, self.bin_tri, ncols)
+        self.x0, self.ncols = x0, ncols
+
+    # ---- geometry helpers --------------------------------------------------------------
+    @ti.func
+    def lit_at(self, xv):
+        """1 where lab x lies in a lit interval, else 0 (the rule of masks.in_intervals)."""
+        f = 0.0
+        for m in range(self.lab_iv_count[None]):
+            iv = self.lab_iv[m]
+            if xv >= iv[0] and xv <= iv[1]:
+                f = 1.0
+        return f
+
+    @ti.func
+    def ray_hits(self, pa, pb, pc, xr, right: ti.template()):
+        """Where the vertical line x = xr crosses triangle (pa, pb, pc).
+
+        Returns (count, y, W): count 0 or 2 crossings (half-open rule on each edge: [lo, hi)
+        for right = 1, the right-hand limit; (lo, hi] for right = 0), their heights y (2-vector)
+        and the linear interpolation weights W (2 x 3) of the triangle's vertices at them."""
+        P = [pa, pb, pc]
+        count = 0
+        y = ti.Vector.zero(self.real, 2)
+        W = ti.Matrix.zero(self.real, 2, 3)
+        for e in ti.static(range(3)):
+            ia, ib = ti.static(e, (e + 1) % 3)
+            xa, xb = P[ia][0], P[ib][0]
+            lo, hi = ti.min(xa, xb), ti.max(xa, xb)
+            inside = False
+            if ti.static(right):
+                inside = lo <= xr and xr < hi
+            else:
+                inside = lo < xr and xr <= hi
+            if inside:
+                s = (xr - xa) / (xb - xa)
+                yy = P[ia][1] + s * (P[ib][1] - P[ia][1])
+                if count == 0:
+                    y[0] = yy
+                    W[0, ia] = 1.0 - s
+                    W[0, ib] = s
+                else:
+                    y[1] = yy
+                    W[1, ia] = 1.0 - s
+                    W[1, ib] = s
+                count += 1
+        return count, y, W
+
+    @ti.func
+    def segment_below(self, y, v, yn):
+        """(length, value at the bottom, value at the top) of the part of segment y (2 heights,
+        values v) below height yn; values linear along the segment."""
+        ylo, yhi, vlo, vhi = y[0], y[1], v[0], v[1]
+        if ylo > yhi:
+            ylo, yhi, vlo, vhi = y[1], y[0], v[1], v[0]
+        length = 0.0
+        vtop = vlo
+        if yn > ylo:
+            top = ti.min(yhi, yn)
+            length = top - ylo
+            if yhi > ylo:
+                vtop = vlo + (vhi - vlo) * (top - ylo) / (yhi - ylo)
+        return length, vlo, vtop, ylo
+
+    @ti.func
+    def node_column(self, xv, x0, w, ncols):
+        return ti.min(ncols - 1, ti.max(0, ti.cast(ti.floor((xv - x0) / w), ti.i32)))
+
+    # ---- Beer pass: given n_t at the nodes ---------------------------------------------
+    @ti.kernel
+    def compute_intensity_beer(self, x: ti.template(), cis: ti.template(), col_start: ti.template(),
+                    col_count: ti.template(), bin_tri: ti.template(), x0: float, w: float,
+                    ncols: ti.i32, I0: float, inv_d: float):
+        for n in range(self.node_count):
+            p = x[n]
+            k = self.node_column(p[0], x0, w, ncols)
+            tau_r = 0.0
+            tau_l = 0.0
+            for s in range(col_start[k], col_start[k] + col_count[k]):
+                t = bin_tri[s]
+                i0, i1, i2 = self.tri_nodes[t, 0], self.tri_nodes[t, 1], self.tri_nodes[t, 2]
+                nt = ti.Vector([1.0 - cis[i0], 1.0 - cis[i1], 1.0 - cis[i2]])
+                for side in ti.static(range(2)):
+                    c, y, W = self.ray_hits(x[i0], x[i1], x[i2], p[0], side)
+                    if c == 2:
+                        length, vlo, vtop, ylo = self.segment_below(y, W @ nt, p[1])
+                        if ti.static(side == 1):
+                            tau_r += 0.5 * length * (vlo + vtop)
+                        else:
+                            tau_l += 0.5 * length * (vlo + vtop)
+            self.node_intensity[n] = I0 * self.lit_at(p[0]) * ti.exp(-ti.max(tau_r, tau_l) * inv_d)
+
+    def compute_beer(self, x, cis, intensity: float, depth: float) -> None:
+        """node_intensity from configuration x (vec2 field) and cis fraction field cis."""
+        self.bin(x)
+        self.compute_intensity_beer(x, cis, self.col_start, self.col_count, self.bin_tri, self.x0,
+                         self.column_width, self.ncols, float(intensity), 1.0 / float(depth))
+
+    # ---- steady Corbett-Warner march -------------------------------------------------
+    @ti.func
+    def _segment(self, v, g, ds):
+        """log(I/I_s) after a path ds/d (dimensionless) through material of activity g,
+        entering with log(I/I_s) = v.
+
+        With u = I/I_s and b = 1 - g the steady law du/ds = -u n_t / d, n_t = 1 - g u/(1 + u),
+        separates: F(u) = ln u + g ln(1 + b u)/b (b -> 0: ln u + u) drops by ds.  Solved for
+        the new v by Newton's method bracketed between Beer's law and no attenuation."""
+        b = 1.0 - g
+        target = v + self._lterm(v, g, b) - ds
+        lo = v - ds
+        hi = v
+        vn = lo
+        for _ in range(80):
+            eu = ti.exp(vn)
+            G = vn + self._lterm(vn, g, b) - target
+            if G > 0.0:
+                hi = vn
+            else:
+                lo = vn
+            dG = 1.0 + g * eu / (1.0 + b * eu)
+            step = G / dG
+            nxt = vn - step
+            if nxt <= lo or nxt >= hi:
+                nxt = 0.5 * (lo + hi)
+            done = ti.abs(nxt - vn) <= self.eps * (1.0 + ti.abs(vn))
+            vn = nxt
+            if done:
+                break
+        return vn
+
+    @ti.func
+    def _lterm(self, v, g, b):
+        eu = ti.exp(v)
+        r = g * eu
+        if b > 1e-6:
+            r = g * ti.log(1.0 + b * eu) / ti.max(b, 1e-6)
+        return r
+
+    @ti.kernel
+    def compute_intensity_steady(self, x: ti.template(), col_start: ti.template(), col_count: ti.template(),
+                      bin_tri: ti.template(), x0: float, w: float, ncols: ti.i32, u0: float,
+                      inv_d: float, I_s: float):
+        self.mixed_rays[None] = 0
+        for n in range(self.node_count):
+            p = x[n]
+            k = self.node_column(p[0], x0, w, ncols)
+            # path lengths below the node: all-active, all-inactive, mixed; per side
+            s_act = ti.Vector([0.0, 0.0])
+            s_in = ti.Vector([0.0, 0.0])
+            s_mix = ti.Vector([0.0, 0.0])
+            for s in range(col_start[k], col_start[k] + col_count[k]):
+                t = bin_tri[s]
+                i0, i1, i2 = self.tri_nodes[t, 0], self.tri_nodes[t, 1], self.tri_nodes[t, 2]
+                g3 = ti.Vector([self.node_active[i0], self.node_active[i1], self.node_active[i2]])
+                for side in ti.static(range(2)):
+                    c, y, W = self.ray_hits(x[i0], x[i1], x[i2], p[0], side)
+                    if c == 2:
+                        length, glo, gtop, ylo = self.segment_below(y, W @ g3, p[1])
+                        if length > 0.0:
+                            if glo >= 1.0 and gtop >= 1.0:
+                                s_act[side] += length
+                            elif glo <= 0.0 and gtop <= 0.0:
+                                s_in[side] += length
+                            else:
+                                s_mix[side] += length
+            # the side (right- or left-hand limit) with the longer path: see the module doc
+            side = 1
+            act, inact, mix = s_act[1], s_in[1], s_mix[1]
+            if s_act[0] + s_in[0] + s_mix[0] > s_act[1] + s_in[1] + s_mix[1]:
+                side = 0
+                act, inact, mix = s_act[0], s_in[0], s_mix[0]
+            u0n = u0 * self.lit_at(p[0])
+            u = 0.0
+            if u0n > 0.0:
+                v0 = ti.log(u0n)
+                v = v0
+                if mix == 0.0 and (act == 0.0 or inact == 0.0):
+                    if act > 0.0:
+                        v = self._segment(v0, 1.0, act * inv_d)
+                    else:
+                        v = v0 - inact * inv_d
+                else:
+                    ti.atomic_add(self.mixed_rays[None], 1)
+                    v = self.march_ordered(x, col_start, col_count, bin_tri, k, p, side, v0, inv_d)
+                u = ti.exp(v)
+            self.node_intensity[n] = u * I_s
+            self.node_cis_work[n] = self.node_active[n] * u / (1.0 + u)
+
+    @ti.func
+    def march_ordered(self, x: ti.template(), col_start: ti.template(), col_count: ti.template(),
+                      bin_tri: ti.template(), k, p, side, v0, inv_d):
+        """Steady march through the crossings below node position p in height order (ties
+        broken by triangle index), for rays through material of both kinds."""
+        v = v0
+        cur_y = -FAR
+        cur_t = -1
+        while True:
+            best_y = FAR
+            best_t = -1
+            best_len = 0.0
+            best_g = 0.0
+            for s in range(col_start[k], col_start[k] + col_count[k]):
+                t = bin_tri[s]
+                i0, i1, i2 = self.tri_nodes[t, 0], self.tri_nodes[t, 1], self.tri_nodes[t, 2]
+                g3 = ti.Vector([self.node_active[i0], self.node_active[i1], self.node_active[i2]])
+                c = 0
+                y = ti.Vector.zero(self.real, 2)
+                W = ti.Matrix.zero(self.real, 2, 3)
+                if side == 1:
+                    c, y, W = self.ray_hits(x[i0], x[i1], x[i2], p[0], 1)
+                else:
+                    c, y, W = self.ray_hits(x[i0], x[i1], x[i2], p[0], 0)
+                if c == 2:
+                    length, glo, gtop, ylo = self.segment_below(y, W @ g3, p[1])
+                    later = ylo > cur_y or (ylo == cur_y and t > cur_t)
+                    first = ylo < best_y or (ylo == best_y and t < best_t)
+                    if length > 0.0 and later and first:
+                        best_y, best_t, best_len, best_g = ylo, t, length, 0.5 * (glo + gtop)
+            if best_t < 0:
+                break
+            v = self._segment(v, best_g, best_len * inv_d)
+            cur_y, cur_t = best_y, best_t
+        return v
+
+    def compute_steady(self, x, intensity: float, saturation: float, depth: float) -> None:
+        """Exact steady intensities (node_intensity) and cis fractions (node_cis_work)."""
+        self.bin(x)
+        self.compute_intensity_steady(x, self.col_start, self.col_count, self.bin_tri, self.x0,
+                           self.column_width, self.ncols, float(intensity) / float(saturation),
+                           1.0 / float(depth), float(saturation))
+
+    # ---- isomerization ---------------------------------------------------------------
+    @ti.kernel
+    def step_isomerization(self, cis: ti.template(), dt: float, to_steady: ti.i32, tau: float,
+                         inv_Is: float):
+        self.residual[None] = 0.0
+        self.cis_max[None] = 0.0
+        for n in cis:
+            nt = 1.0 - cis[n]
+            u = self.node_intensity[n] * inv_Is * self.node_active[n]  # Gamma I tau
+            n_inf = 1.0 / (1.0 + u)
+            decay = 0.0
+            if to_steady == 0:
+                decay = ti.exp(-(1.0 + u) * dt / tau)
+            nn = ti.min(1.0, ti.max(0.0, n_inf + (nt - n_inf) * decay))
+            cis[n] = 1.0 - nn
+            # |dn_t/dt| tau, the steadiness measure
+            ti.atomic_max(self.residual[None], ti.abs((1.0 - nn) - u * nn))
+            ti.atomic_max(self.cis_max[None], 1.0 - nn)
+
+    def isomerize(self, cis, dt: float | None, tau: float, saturation: float) -> None:
+        """Advance the cis field by dt physical seconds at the current node_intensity
+        (dt = None: jump to the steady state of that intensity)."""
+        self.step_isomerization(cis, 0.0 if dt is None else float(dt), 1 if dt is None else 0,
+                              float(tau), 1.0 / float(saturation))
+
+    # ---- normal incidence ------------------------------------------------------------
+    @ti.kernel
+    def compute_straightened(self, x: ti.template(), out: ti.template(), gx: ti.i32, gy: ti.i32):
+        for i in range(gx):
+            out[i] = ti.Vector([self.X_ref[i][0], 0.0])
+            for j in range(1, gy):
+                a = i + gx * j
+                out[a] = out[a - gx] + ti.Vector([0.0, (x[a] - x[a - gx]).norm()])
+
+    def straighten(self, x) -> None:
+        """x_work = the strip unbent: each grid column stood upright at its reference X with
+        its current node-to-node lengths (light at normal incidence through the current
+        thickness)."""
+        gx, gy = self.mesh.grid_shape
+        self.compute_straightened(x, self.x_work, gx, gy)
+
+    # ---- numpy conveniences (tests, tools) ---------------------------------------------
+    def beer_at(self, positions, cis, intensity: float, depth: float) -> np.ndarray:
+        """Node intensities [W/m^2] for numpy positions (N, 2) and cis (N,)."""
+        self.x_work.from_numpy(np.asarray(positions, dtype=np.float64))
+        self.node_cis_work.from_numpy(np.broadcast_to(np.asarray(cis, dtype=np.float64),
+                                                      (self.node_count,)).copy())
+        self.compute_beer(self.x_work, self.node_cis_work, intensity, depth)
+        return self.node_intensity.to_numpy()
+
+    def steady_at(self, positions, intensity: float, saturation: float, depth: float):
+        """(node intensities [W/m^2], steady cis fractions) for numpy positions (N, 2)."""
+        self.x_work.from_numpy(np.asarray(positions, dtype=np.float64))
+        self.compute_steady(self.x_work, intensity, saturation, depth)
+        return self.node_intensity.to_numpy(), self.node_cis_work.to_numpy()
+
+
+def light_model(sim) -> LightModel:
+    """The simulation's LightModel, built on first use and kept on the Simulation."""
+    model = getattr(sim, "light_model", None)
+    if model is None:
+        model = LightModel(sim.mesh, sim.scene.light.column_width)
+        sim.light_model = model
+    return model
+
+
+def _clamp_faces(sim):
+    mesh, boundary = sim.mesh, sim.scene.strip.boundary
+    if boundary == "clamped":
+        return mesh.left_face, mesh.right_face
+    if boundary == "pinned":
+        return np.array([mesh.node(0, mesh.ny)]), np.array([mesh.node(2 * mesh.nx, mesh.ny)])
+    return None
+
+
+def stage_illumination(sim, stage) -> masks.Illumination:
+    """A stage's Illumination with its default centres resolved at the current positions."""
+    stages = sim.scene.stages
+    index = next((k for k, s in enumerate(stages) if s is stage), 0)
+    centre = masks.lab_center(sim.engine.positions(), sim.engine.mass, _clamp_faces(sim))
+    return masks.illumination_for(stage, masks.previous_intensity(stages, index), centre,
+                                  0.5 * sim.mesh.length)
+
+
+class LightDriver(CisDriver):
+    """Time-resolved light: one Beer pass from the current positions and an exact isomerization
+    update per chunk of mechanical steps (SPEC section 3).
+
+    Clocks: chunks come in mechanical seconds; physical time = mechanical / sim.mech_per_second;
+    tau = scene.light.cis_lifetime is physical.  The intensity and mask of a chunk are those at
+    its midpoint.  Dark stages relax thermally (I = 0) and run no attenuation kernels; once the
+    strip is all trans again they run nothing at all.
+    """
+
+    state_keys = ("t_end", "settled", "_dark_filled")  # what a checkpoint keeps
+
+    def __init__(self, sim, stage):
+        super().__init__(sim, stage)
+        light = sim.scene.light
+        self.model = light_model(sim)
+        self.illumination = stage_illumination(sim, stage)
+        self.tau = light.cis_lifetime
+        self.saturation = light.saturation_intensity
+        self.depth = light.penetration_depth
+        self.tolerance = sim.scene.dynamics.steady_tolerance
+        self.model.set_illumination(self.illumination, 0.0)
+        self.model.residual[None] = FAR  # not steady before the first update
+        self.t_end = 0.0  # physical time since the stage start reached by the updates
+        self._dark_filled = False
+        self.settled = (not self.illumination.lit) and float(np.max(sim.engine.node_cis.to_numpy())) == 0.0
+
+    def before_chunk(self, t_stage: float, dt_chunk: float) -> None:
+        mps = self.sim.mech_per_second
+        t0, dt = t_stage / mps, dt_chunk / mps
+        tm = t0 + 0.5 * dt
+        self.t_end = t0 + dt
+        ill, model, eng = self.illumination, self.model, self.sim.engine
+        intensity = ill.intensity_at(tm)
+        if ill.lit and intensity > 0.0:
+            if ill.ramps_width:
+                model.set_illumination(ill, tm)
+            model.compute_beer(eng.node_x, eng.node_cis, intensity, self.depth)
+            self._dark_filled = False
+        else:
+            if self.settled:
+                return
+            if not self._dark_filled:
+                model.node_intensity.fill(0.0)
+                self._dark_filled = True
+        model.isomerize(eng.node_cis, dt, self.tau, self.saturation)
+        eng.compute_forces()
+        if not ill.lit and float(model.cis_max[None]) < 1e-14:
+            eng.node_cis.fill(0.0)
+            eng.compute_forces()
+            self.settled = True
+
+    def steady(self) -> bool:
+        """Isomerization steady: max |dn_t/dt| tau below the scene's steady_tolerance (and any
+        ramp over)."""
+        if not self.illumination.ramp_done(self.t_end):
+            return False
+        if self.settled:
+            return True
+        return float(self.model.residual[None]) < self.tolerance
+
+    def default_cap(self, mechanical_cap: float) -> float:
+        """Cap of a "steady" stage [mechanical s]: the ramp plus (ln(1/tol) + 3) cis lifetimes.
+
+        The slowest node sets it: a node in the dark back of the strip (I -> 0) relaxes at
+        1/tau, not (1 + I/I_s)/tau, so after ln(1/tol) lifetimes its residual is below the
+        tolerance; three more lifetimes leave room for the mechanics to follow."""
+        if self.settled:
+            return mechanical_cap
+        mps = self.sim.mech_per_second
+        n = math.log(1.0 / self.tolerance) + 3.0
+        return max(mechanical_cap, (self.illumination.ramp + n * self.tau) * mps)
+
+
+# ---- quasi-static steady solver ------------------------------------------------------------
+# A held cis field is switched on over this many radians of the first mode: a sudden jump is an
+# impulsive eigenstrain that rings the bulk modes, and a sudden 16 % thickness contraction
+# (director across, n_c ~ 0.6) compresses the elements enough to break the time-step limit
+# measured on the flat strip.
+CIS_RAMP_RADIANS = 2.0
+
+
+def relax_mechanics(sim, cap: float | None = None, cis_from=None, cis_to=None,
+                    ramp: float | None = None) -> tuple[int, bool]:
+    """Advance the mechanics with the cis field held until mechanically steady (the runner's
+    criterion) or `cap` mechanical seconds.  With cis_from/cis_to (numpy, per node) the field
+    goes linearly from one to the other over the first `ramp` mechanical seconds (default
+    CIS_RAMP_RADIANS / omega_1).  Returns (steps, steady).  Raises RunError on a blow-up."""
+    from .runner import DEFAULT_STEADY_RADIANS, diagnose
+
+    eng = sim.engine
+    cap = DEFAULT_STEADY_RADIANS / sim.omega1 if cap is None else cap
+    ramping = cis_from is not None and cis_to is not None
+    ramp = CIS_RAMP_RADIANS / sim.omega1 if ramp is None else ramp
+    t, steps = 0.0, 0
+    if ramping:
+        eng.set_cis(cis_from)
+    eng.compute_forces()
+    while t < cap:
+        n = sim.record_steps
+        if ramping:
+            f = min(1.0, (t + 0.5 * n * sim.dt) / ramp) if ramp > 0.0 else 1.0
+            eng.set_cis(cis_from + f * (cis_to - cis_from))
+            eng.compute_forces()
+            ramping = f < 1.0
+        eng.advance(n, sim.dt)
+        sim.time_mech += n * sim.dt
+        sim.steps += n
+        steps += n
+        t += n * sim.dt
+        status = eng.take_status()
+        if status:
+            raise RunError(diagnose(status, sim))
+        if not ramping and sim.mechanically_steady(eng.energies()["kinetic"]):
+            return steps, True
+    return steps, False
+
+
+def solve_steady(sim, illumination: masks.Illumination, incidence: str = "lab",
+                 tol: float = 1e-3, max_iter: int = 30, under_relax: float = 1.0,
+                 relax_cap: float | None = None, log=None) -> dict:
+    """Quasi-static steady state under constant light: a fixed point of light and mechanics.
+
+    Repeat: exact steady Corbett-Warner intensities and cis fractions from the current
+    positions (`LightModel.compute_steady`), then relax the mechanics with that cis held
+    (switched on from the previous field over CIS_RAMP_RADIANS of the first mode),
+    until the curvature, length and thickness ratios change by less than `tol` (relative;
+    curvature against max(|kappa|, 0.01/h0)) between two relaxations.
+
+    incidence: "lab" - vertical lab-frame rays through the deformed strip (the scenes' light);
+               "normal" - each grid column is lit along its own length, as if the strip were
+               unbent (light normal to the strip everywhere, through the current thickness).
+    under_relax: weight of the new cis field (1 = plain fixed-point iteration).
+    Returns observables (SI), iteration history and the steady cis at the mid-span column.
+    """
+    if incidence not in ("lab", "normal"):
+        raise ValueError(f"incidence must be 'lab' or 'normal', got {incidence!r}")
+    eng, mesh, light = sim.engine, sim.mesh, sim.scene.light
+    model = light_model(sim)
+    t_end = max(illumination.ramp, 0.0)
+    model.set_illumination(illumination, t_end)
+    intensity = illumination.intensity_at(t_end)
+    kappa_floor = 0.01 / mesh.thickness
+    history, prev, steps, converged = [], None, 0, False
+    for it in range(max_iter):
+        old = eng.node_cis.to_numpy()
+        if intensity > 0.0:
+            if incidence == "normal":
+                model.straighten(eng.node_x)
+                field = model.x_work
+            else:
+                field = eng.node_x
+            model.compute_steady(field, intensity, light.saturation_intensity, light.penetration_depth)
+            new = model.node_cis_work.to_numpy()
+        else:
+            new = np.zeros_like(old)
+        cis = np.clip(new if it == 0 else old + under_relax * (new - old), 0.0, 1.0)
+        n, ok = relax_mechanics(sim, relax_cap, cis_from=old, cis_to=cis)
+        steps += n
+        x = eng.positions()
+        k_ref, k_cur = measure.curvature(mesh, x)
+        obs = {"curvature": k_ref, "curvature_current": k_cur,
+               "length_ratio": measure.length_ratio(mesh, x),
+               "thickness_ratio": measure.thickness_ratio(mesh, x),
+               "cis_change": float(np.max(np.abs(new - old))), "steps": n, "mech_steady": ok}
+        history.append(obs)
+        if log is not None:
+            log(f"  iteration {it + 1}: kappa = {k_ref * 1e-6:.5g} rad/um, l = {obs['length_ratio']:.5f}, "
+                f"h = {obs['thickness_ratio']:.5f}, max dcis = {obs['cis_change']:.2g}, {n} steps")
+        if prev is not None:
+            dk = abs(k_ref - prev["curvature"]) / max(abs(k_ref), kappa_floor)
+            dl = abs(obs["length_ratio"] - prev["length_ratio"])
+            dh = abs(obs["thickness_ratio"] - prev["thickness_ratio"])
+            if dk < tol and dl < tol and dh < tol:
+                converged = True
+                break
+        if intensity <= 0.0 and it >= 1:
+            converged = True
+            break
+        prev = obs
+    col = mesh.column(mesh.nx)
+    x = eng.positions()
+    cis = eng.node_cis.to_numpy()
+    depth_current = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(x[col], axis=0).T))])
+    return {
+        **{k: history[-1][k] for k in ("curvature", "curvature_current", "length_ratio", "thickness_ratio")},
+        "converged": converged, "iterations": len(history), "steps": steps, "history": history,
+        "profile_depth_ref": mesh.node_X[col, 1].copy(), "profile_depth_current": depth_current,
+        "profile_cis": cis[col].copy(),
+        "profile_intensity": model.node_intensity.to_numpy()[col].copy(),
+    }

@@ -1,0 +1,183 @@
+"""Illumination masks and light schedules of one stage, in numpy (no Taichi).
+
+A stage's light is an `Illumination`: an intensity and a mask, both functions of the physical
+time t since the stage start (SPEC section 3).
+
+Lab-frame masks (the lit region is fixed in space; material slides through it):
+  uniform    lit everywhere
+  aperture   lit where |x - xc| <= w/2
+  screen     dark where |x - xc| < w/2, lit elsewhere
+  intervals  lit on the given closed lab intervals [a, b] (absolute lab x, centre ignored)
+Material-frame mask:
+  material   uniform light, but only material points whose reference X satisfies
+             |X - Xc| <= w/2 (or lies in the given intervals) may isomerize; the rest stays
+             trans (and still absorbs as trans material).
+
+Every mask is a union of closed intervals, in the lab frame (`lab_intervals`) or in the material
+frame (`material_intervals`); `None` means "everywhere".  The light kernels evaluate exactly
+the same rule (`in_intervals`), so these functions are the reference the tests hold them to.
+
+Default centres (stage.center is None):
+  lab masks      the middle between the clamps, (left clamp x + right clamp x) / 2, i.e.
+                 L0 (1 - eps) / 2 for the standard clamped strip; for a strip with no clamps
+                 (boundary = "free") the centre of mass x at the stage start.  Either way the
+                 centre is resolved once, at the stage start, and then stays fixed in the lab.
+  material mask  mid-span of the reference strip, L0 / 2.
+
+Ramps (stage.ramp > 0, physical seconds from the stage start):
+  without start_width: the intensity goes linearly from the previous stage's intensity (0 if
+  there is none, or if it was dark or had a prescribed cis field) to this stage's;
+  with start_width: the intensity is this stage's throughout and the width goes linearly from
+  start_width to width.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Stands in for +-infinity in interval ends (lab and reference coordinates are O(1e-3) m).
+FAR = 1e30
+
+LAB_MASKS = ("uniform", "aperture", "screen", "intervals")
+MATERIAL_MASKS = ("material",)
+
+
+def in_intervals(x, intervals) -> np.ndarray:
+    """1.0 where x lies in the union of the closed intervals, else 0.0 (None = everywhere)."""
+    x = np.asarray(x, dtype=float)
+    if intervals is None:
+        return np.ones_like(x)
+    lit = np.zeros(x.shape, dtype=bool)
+    for a, b in intervals:
+        lit |= (x >= a) & (x <= b)
+    return lit.astype(float)
+
+
+@dataclass(frozen=True)
+class Illumination:
+    """The light of one stage (SI: W/m^2, m, s).
+
+    kind: one of LAB_MASKS + MATERIAL_MASKS, or "dark".
+    intensity: the stage's intensity (reached at the end of an intensity ramp).
+    start_intensity: the intensity an intensity ramp starts from.
+    ramp: ramp time [s] (0 = no ramp).
+    width, start_width: mask width at the end and at the start of a width ramp [m].
+    center: resolved mask centre [m] (lab x for lab masks, reference X for "material").
+    intervals: explicit intervals [m] ("intervals" mask, or "material" with intervals).
+    """
+
+    kind: str
+    intensity: float
+    start_intensity: float = 0.0
+    ramp: float = 0.0
+    width: float | None = None
+    start_width: float | None = None
+    center: float | None = None
+    intervals: tuple[tuple[float, float], ...] | None = None
+
+    @property
+    def lit(self) -> bool:
+        return self.kind != "dark" and (self.intensity > 0.0 or self.start_intensity > 0.0)
+
+    @property
+    def ramps_width(self) -> bool:
+        return self.ramp > 0.0 and self.start_width is not None
+
+    @property
+    def ramps_intensity(self) -> bool:
+        return self.ramp > 0.0 and self.start_width is None and self.start_intensity != self.intensity
+
+    def ramp_done(self, t: float) -> bool:
+        return self.ramp <= 0.0 or t >= self.ramp
+
+    def _progress(self, t: float) -> float:
+        return 1.0 if self.ramp <= 0.0 else min(max(t / self.ramp, 0.0), 1.0)
+
+    def intensity_at(self, t: float) -> float:
+        """Intensity entering the lit region at time t [W/m^2]."""
+        if self.kind == "dark":
+            return 0.0
+        if self.ramps_intensity:
+            return self.start_intensity + (self.intensity - self.start_intensity) * self._progress(t)
+        return self.intensity
+
+    def width_at(self, t: float) -> float | None:
+        if self.ramps_width:
+            return self.start_width + (self.width - self.start_width) * self._progress(t)
+        return self.width
+
+    def lab_intervals(self, t: float):
+        """Lit lab-frame intervals at time t; None = the whole lab is lit (or it is dark)."""
+        if self.kind in ("uniform", "material", "dark"):
+            return None
+        if self.kind == "intervals":
+            return self.intervals
+        half = 0.5 * self.width_at(t)
+        c = self.center
+        if self.kind == "aperture":
+            return ((c - half, c + half),)
+        # screen: dark on the open interval (c - w/2, c + w/2), lit on the closed rest
+        return ((-FAR, c - half), (c + half, FAR))
+
+    def material_intervals(self, t: float):
+        """Reference-X intervals of material that may isomerize; None = all of it."""
+        if self.kind != "material":
+            return None
+        if self.intervals is not None:
+            return self.intervals
+        half = 0.5 * self.width_at(t)
+        return ((self.center - half, self.center + half),)
+
+    def lab_factor(self, x, t: float) -> np.ndarray:
+        """Lit fraction (0 or 1) of the light entering from below at lab x, time t."""
+        if self.kind == "dark":
+            return np.zeros_like(np.asarray(x, dtype=float))
+        return in_intervals(x, self.lab_intervals(t))
+
+    def material_factor(self, X, t: float) -> np.ndarray:
+        """1 where the material at reference X may isomerize, else 0."""
+        return in_intervals(X, self.material_intervals(t))
+
+    def intensity_field(self, x, t: float) -> np.ndarray:
+        """Intensity entering from below at lab x (before any attenuation) [W/m^2]."""
+        return self.intensity_at(t) * self.lab_factor(x, t)
+
+
+def lab_center(node_x: np.ndarray, node_mass: np.ndarray, clamp_nodes) -> float:
+    """Default lab-frame mask centre: the middle between the clamps, or the centre of mass x.
+
+    clamp_nodes: (left nodes, right nodes) of the prescribed ends, or None for a free strip.
+    """
+    if clamp_nodes is not None:
+        left, right = clamp_nodes
+        if len(left) and len(right):
+            return 0.5 * (float(np.mean(node_x[left, 0])) + float(np.mean(node_x[right, 0])))
+    return float(np.sum(node_mass * node_x[:, 0]) / np.sum(node_mass))
+
+
+def previous_intensity(stages, index: int) -> float:
+    """The intensity the previous stage ended at (0 if none, dark, or prescribed cis)."""
+    if index <= 0:
+        return 0.0
+    prev = stages[index - 1]
+    if prev.cis_fraction is not None or not prev.lit:
+        return 0.0
+    return float(prev.intensity)
+
+
+def illumination_for(stage, start_intensity: float, lab_centre: float,
+                     material_centre: float) -> Illumination:
+    """The Illumination of a scene stage (scene.Stage, SI), with default centres resolved."""
+    if not stage.lit:
+        return Illumination(kind="dark", intensity=0.0)
+    kind = stage.mask
+    if kind == "material":
+        centre = material_centre if stage.center is None else stage.center
+    else:
+        centre = lab_centre if stage.center is None else stage.center
+    return Illumination(
+        kind=kind, intensity=float(stage.intensity), start_intensity=float(start_intensity),
+        ramp=float(stage.ramp), width=stage.width, start_width=stage.start_width,
+        center=float(centre), intervals=stage.intervals)
