@@ -21,7 +21,7 @@ from lcetaichi.errors import LceError
 # at every start, so they must import heavy dependencies (Taichi) inside their commands. A module
 # that does not exist (yet) is skipped.
 EXTRA_COMMANDS: list[str] = ["lcetaichi.freestrip", "lcetaichi.analytic.cli", "lcetaichi.extract",
-                             "lcetaichi.render"]
+                             "lcetaichi.render", "lcetaichi.sweep", "lcetaichi.bench"]
 
 EXIT_ERROR = 2
 EXIT_INTERRUPTED = 130

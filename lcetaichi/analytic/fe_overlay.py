@@ -55,6 +55,10 @@ def read_fe_sweep(path: str | Path, mask: str | None = None) -> dict[str, np.nda
         raise FeOverlayError(f"cannot read FE results {path}: {exc}") from exc
     if mask is not None and rows and "mask" in rows[0]:
         rows = [r for r in rows if r["mask"] == mask]
+    # a failed or unfinished point is no outcome: drop it rather than draw it as "stayed"
+    if rows and "status" in rows[0]:
+        rows = [r for r in rows if r["status"] == "completed"]
+    rows = [r for r in rows if r.get("snapped", "").strip() != ""]
     try:
         return {
             "intensity_mW_cm2": np.array([float(r["intensity_mW_cm2"]) for r in rows]),
