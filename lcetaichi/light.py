@@ -563,6 +563,7 @@ def stage_illumination(sim, stage) -> masks.Illumination:
     stages = sim.scene.stages
     index = next((k for k, s in enumerate(stages) if s is stage), 0)
     centre = masks.lab_center(sim.engine.positions(), sim.engine.mass, _clamp_faces(sim))
+    centre += sim.scene.light.mask_offset
     return masks.illumination_for(stage, masks.previous_intensity(stages, index), centre,
                                   0.5 * sim.mesh.length)
 

@@ -217,7 +217,8 @@ def mask_geometry(scene_raw: dict, stage_index: int, clamp_line: tuple[float, fl
         lit = _merge((a * 1e-6, b * 1e-6) for a, b in stage["intervals_um"])
         return lit, _complement(lit)
     c = stage.get("center_um")
-    c = 0.5 * (clamp_line[0] + clamp_line[1]) if c is None else float(c) * 1e-6
+    offset = float((scene_raw.get("light") or {}).get("mask_offset_um") or 0.0) * 1e-6
+    c = 0.5 * (clamp_line[0] + clamp_line[1]) + offset if c is None else float(c) * 1e-6
     half = 0.5 * _stage_width(stage, t_stage)
     window = [(c - half, c + half)]
     if mask == "aperture":

@@ -102,6 +102,7 @@ class Light:
     time_scale: float  # R = tau * omega_1, dimensionless
     cis_lifetime: float  # physical cis lifetime tau, s
     column_width: float | None  # attenuation column width, m; None = engine default
+    mask_offset: float  # default lab-mask centre sits this far right of mid-span, m
 
 
 @dataclass(frozen=True)
@@ -557,6 +558,10 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         Key("time_scale", "time_scale", _Number(gt=0), 300.0),
         Key("cis_lifetime_s", "cis_lifetime", _Number(gt=0, **SECONDS), 1.0),
         Key("column_width_um", "column_width", _Number(gt=0, **UM)),
+        # The imperfection (SPEC section 4): no optical setup is centred to the micrometre, and a
+        # perfectly symmetric strip under a perfectly centred mask stalls at the symmetric
+        # saddle.  Applies to aperture/screen stages without center_um.
+        Key("mask_offset_um", "mask_offset", _Number(ge=-1e4, le=1e4, **UM), 2.0),
     ),
     "output": (
         Key("snapshots", "snapshots", _Number(ge=2, le=10000, integer=True), 40),
