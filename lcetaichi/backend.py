@@ -2,9 +2,30 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import taichi as ti
 
+from .errors import LceError
+
 _state = {"arch": None, "float_bits": None}
+
+_GPU_PROBE = ("import taichi as ti; ti.init(arch=ti.gpu, log_level=ti.ERROR); "
+              "print(ti.lang.impl.current_cfg().arch.name)")
+
+
+def gpu_arch() -> str | None:
+    """The GPU backend Taichi would use here (cuda, vulkan, metal, ...), or None.  Probed in a
+    subprocess: on some machines without a GPU, ti.init(arch=ti.gpu) crashes the process
+    instead of falling back."""
+    try:
+        proc = subprocess.run([sys.executable, "-c", _GPU_PROBE], capture_output=True,
+                              text=True, timeout=300)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    name = proc.stdout.strip().splitlines()[-1] if proc.returncode == 0 and proc.stdout.strip() else ""
+    return name if name and name not in ("x64", "arm64") else None
 
 
 def init(arch: str = "cpu", float_bits: int = 64, threads: int | None = None, **kwargs) -> None:
@@ -20,6 +41,9 @@ def init(arch: str = "cpu", float_bits: int = 64, threads: int | None = None, **
         raise ValueError(f"unknown arch {arch!r}: use 'cpu' or 'gpu'")
     if float_bits not in (32, 64):
         raise ValueError(f"float_bits must be 32 or 64, got {float_bits}")
+    if arch == "gpu" and gpu_arch() is None:
+        raise LceError("no GPU backend is available on this machine (Taichi found no CUDA, "
+                       "Vulkan, Metal or OpenGL device): run with --arch cpu")
     if _state["arch"] is not None:
         ti.reset()
     options = dict(arch=archs[arch], default_fp=ti.f64 if float_bits == 64 else ti.f32,

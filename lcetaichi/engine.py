@@ -31,6 +31,26 @@ STATUS_INVERTED = 1  # an element's J <= 0 at a quadrature point
 STATUS_LOCKUP = 2  # Gent limit reached: I1bar - 3 >= Jm
 STATUS_NONFINITE = 4  # a NaN or inf in positions or velocities
 
+# Boundary of a Q9 element, counter-clockwise, as (start, mid-side, end) local nodes (a = p + 3 q).
+Q9_EDGES = ((0, 1, 2), (2, 5, 8), (8, 7, 6), (6, 3, 0))
+
+
+@ti.func
+def j_minus_two_thirds(J):
+    """J^(-2/3) without pow (pow was a third of the step): Newton on y = J^(-1/3),
+    y <- y (4 - J y^3) / 3, from the Taylor guess 1 - d/3 + 2 d^2/9 (d = J - 1); three
+    iterations reach round-off for |d| < 0.3 in float64 and float32; pow outside that range."""
+    d = J - 1.0
+    r = 0.0
+    if ti.abs(d) < 0.3:
+        y = 1.0 - d / 3.0 + (2.0 / 9.0) * d * d
+        for _ in ti.static(range(3)):
+            y = y * (4.0 - J * y * y * y) / 3.0
+        r = y * y
+    else:
+        r = ti.pow(J, -2.0 / 3.0)
+    return r
+
 
 @dataclass(frozen=True)
 class MaterialParams:
@@ -127,6 +147,7 @@ class Engine:
         self.energy_nematic = ti.field(real, shape=())
         self.energy_kinetic = ti.field(real, shape=())
         self.energy_dissipated = ti.field(real, shape=())
+        self.elem_area = ti.field(real, shape=())  # reference element area [m^2] (uniform mesh)
 
         self.node_X.from_numpy(mesh.node_X.astype(np.float64))
         self.node_x.from_numpy(mesh.node_X.astype(np.float64))
@@ -137,6 +158,18 @@ class Engine:
         self.qp_shape.from_numpy(mesh.qp_shape)
         self.qp_grad.from_numpy(np.transpose(mesh.qp_grad, (0, 2, 1)).copy())
         self.qp_weight.from_numpy(mesh.qp_weight)
+        self.elem_area[None] = float(mesh.qp_weight.sum())
+        # Gather assembly for the parallel step: elements write their nine nodal forces to
+        # elem_f, each node sums its (at most four) entries in a fixed order.  No atomics,
+        # deterministic whatever the thread count, portable to GPUs.
+        slots = mesh.elem_nodes.astype(np.int64).ravel()  # slot e * 9 + a -> node
+        order = np.argsort(slots, kind="stable")
+        counts = np.bincount(slots, minlength=N)
+        self.elem_f = ti.Vector.field(2, real, shape=E * 9)  # (E*9,) vec2, element-local forces [N/m]
+        self.node_slot_start = ti.field(ti.i32, shape=N + 1)
+        self.node_slot = ti.field(ti.i32, shape=E * 9)
+        self.node_slot_start.from_numpy(np.concatenate([[0], np.cumsum(counts)]).astype(np.int32))
+        self.node_slot.from_numpy(order.astype(np.int32))
         self.mass = mesh.node_volume * material.density * self.mass_scaling
         self.node_mass.from_numpy(self.mass)
         self.set_prescribed(np.zeros(0, dtype=np.int64))
@@ -185,7 +218,7 @@ class Engine:
         C = F.transpose() @ F
         I1 = C.trace() + 1.0  # F_zz = 1
         Jc = ti.max(J, 1e-12)
-        j23 = ti.pow(Jc, -2.0 / 3.0)
+        j23 = j_minus_two_thirds(Jc)
         I1bar = j23 * I1
         slack = 1.0 - (I1bar - 3.0) / jm
         if slack <= 1e-9:
@@ -217,23 +250,34 @@ class Engine:
         return X
 
     @ti.func
+    def deformed_area(self, X):
+        """Area of the deformed element = int J dA (exact: J is bicubic, 3x3 Gauss is exact to
+        degree 5), from its boundary: each edge is a quadratic curve and Simpson's rule on
+        x y' - y x' (a cubic) is exact, giving (1/6) sum_edges [4 s x m + 4 m x e - s x e].
+        Positions are taken relative to the centre node so float32 keeps its digits."""
+        area = 0.0
+        for k in ti.static(range(4)):
+            s, m, t = Q9_EDGES[k]
+            ps = ti.Vector([X[0, s] - X[0, 4], X[1, s] - X[1, 4]])
+            pm = ti.Vector([X[0, m] - X[0, 4], X[1, m] - X[1, 4]])
+            pe = ti.Vector([X[0, t] - X[0, 4], X[1, t] - X[1, 4]])
+            area += 4.0 * ps.cross(pm) + 4.0 * pm.cross(pe) - ps.cross(pe)
+        return area / 6.0
+
+    @ti.func
     def element_forces(self, e, atomic: ti.template()):
         """Add element e's forces -dU/dx to node_f; return its elastic, nematic energies and
         viscous power.  The quadrature loops stay runtime loops: unrolled they ran 2-3x faster
         but cost ~19 s of Taichi's Python front end per Engine and process (the offline cache
-        does not skip that part).  `atomic` = False for serialised loops: a plain read-add-write, since a
-        float64 atomic add is a compare-and-swap loop on a CPU."""
+        does not skip that part).  `atomic`: True adds into node_f atomically (parallel loops), False
+        with a plain read-add-write (serialised loops: a float64 atomic add is a compare-and-swap
+        loop on a CPU), 2 writes element-local forces to elem_f for the gather step."""
         X = self.element_gather(e, self.node_x)
         cis = ti.Vector.zero(self.real, 9)
         for a in ti.static(range(9)):
             cis[a] = self.node_cis[self.elem_nodes[e, a]]
-        area = 0.0
-        vol = 0.0
-        for g in range(9):
-            F = X @ self.qp_grad[g].transpose()
-            area += self.qp_weight[g]
-            vol += self.qp_weight[g] * F.determinant()
-        Jbar = vol / area
+        area = self.elem_area[None]
+        Jbar = self.deformed_area(X) / area
         if Jbar <= 0.0:
             ti.atomic_or(self.status[None], STATUS_INVERTED)
         Jbar_c = ti.max(Jbar, 1e-12)
@@ -266,7 +310,9 @@ class Engine:
         for a in ti.static(range(9)):
             n = self.elem_nodes[e, a]
             fa = ti.Vector([f_local[0, a], f_local[1, a]])
-            if ti.static(atomic):
+            if ti.static(atomic == 2):  # element-local: the parallel step gathers them
+                self.elem_f[e * 9 + a] = fa
+            elif ti.static(atomic):
                 self.node_f[n] += fa
             else:
                 self.node_f[n] = self.node_f[n] + fa
@@ -326,21 +372,20 @@ class Engine:
         self.energy_dissipated[None] += dissipated
 
     @ti.kernel
-    def step_kick_drift(self, dt: float):
+    def step_parallel(self, dt: float):
+        """One leapfrog step in one launch: three parallel loops, forces gathered (no atomics)."""
         for i in range(self.node_count):
             self.kick_drift(i, dt)
-
-    @ti.kernel
-    def step_forces(self, dt: float):
         for e in range(self.elem_count):
-            w_el, w_nem, w_visc = self.element_forces(e, True)
+            w_el, w_nem, w_visc = self.element_forces(e, 2)
             if ti.static(self.viscous):
                 self.energy_dissipated[None] += dt * w_visc
-
-    @ti.kernel
-    def step_kick_damp(self, dt: float):
         decay = ti.exp(-self.mass_damping[None] * dt)
         for i in range(self.node_count):
+            f = ti.Vector([0.0, 0.0])
+            for k in range(self.node_slot_start[i], self.node_slot_start[i + 1]):
+                f += self.elem_f[self.node_slot[k]]
+            self.node_f[i] = f
             self.energy_dissipated[None] += self.kick_damp(i, dt, decay)
 
     @ti.kernel
@@ -361,9 +406,7 @@ class Engine:
             self.advance_serial(int(nsteps), dtv)
         else:
             for _ in range(int(nsteps)):
-                self.step_kick_drift(dtv)
-                self.step_forces(dtv)
-                self.step_kick_damp(dtv)
+                self.step_parallel(dtv)
 
     def energies(self) -> dict:
         """Elastic (Gent + bulk), nematic, kinetic and dissipated energy per unit depth [J/m].

@@ -65,3 +65,14 @@ def test_refuses_to_overwrite_a_different_run(tmp_path):
         run_scene(scene_from_dict(other), tmp_path, quiet=True)
     run_scene(scene_from_dict(other), tmp_path, quiet=True, force=True)
     assert json.loads((tmp_path / "summary.json").read_text())["scene"]["strip"]["prestrain"] == 0.2
+
+
+def test_arch_gpu_without_a_gpu_is_a_clean_error(tmp_path):
+    from lcetaichi.backend import gpu_arch
+
+    if gpu_arch() is not None:
+        pytest.skip("this machine has a GPU backend")
+    proc = subprocess.run([sys.executable, "-m", "lcetaichi", "run",
+                           str(ROOT / "scenes" / "free-uniform-cis.toml"), "--arch", "gpu",
+                           "--out", str(tmp_path / "gpu")], capture_output=True, text=True)
+    assert proc.returncode == 2 and "--arch cpu" in proc.stderr and "Traceback" not in proc.stderr
