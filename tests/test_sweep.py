@@ -216,5 +216,5 @@ def test_shipped_definitions_and_the_analytic_overlay(tmp_path, name, mask, init
     assert len(analytic["snap"]) == 6 and any(any(r) for r in analytic["snap"])  # an island
     assert (out / "phase.png").exists() and (out / "phase_analytic.csv").exists()
     fe = read_fe_sweep(out / "results.csv", mask)  # what `analytic phase --fe` reads
-    assert fe["width_um"].size == 20 and fe["snapped"].sum() == sum(
+    assert fe["width_um"].size == 19 and fe["snapped"].sum() == sum(  # the failed point is dropped
         200 < p.values["stages.1.width_um"] < 400 for p in defn.points()[:20] if p.index != 5)
