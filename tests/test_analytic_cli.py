@@ -33,13 +33,20 @@ def test_energies_intensity_sweep(tmp_path):
     meta = json.loads((tmp_path / "energies_aperture_intensity.json").read_text())
     assert meta["inputs"]["setup"]["width_um"] == 400.0
     assert meta["inputs"]["setup"]["prestrain"] == 0.3
+    assert meta["inputs"]["free_strip_table_name"] == "fe"  # the shipped FE table by default
+    assert meta["inputs"]["free_strip_table"].endswith("free_strip_fe_along.csv")
     assert (tmp_path / "energies_aperture_intensity.png").stat().st_size > 0
 
 
 def test_energies_width_sweep(tmp_path):
     assert _run("analytic", "energies", "--mask", "screen", "--intensity", "60",
-                "--widths", "200:400:2", "--elements", "40", "--out", str(tmp_path)) == 0
+                "--widths", "200:400:2", "--elements", "40", "--table", "laminate",
+                "--out", str(tmp_path)) == 0
     assert len(_csv(tmp_path / "energies_screen_width.csv")) == 2
+    meta = json.loads((tmp_path / "energies_screen_width.json").read_text())
+    assert meta["inputs"]["free_strip_table_name"] == "laminate"
+    assert meta["inputs"]["free_strip_table"].endswith("free_strip_along.csv")
+    assert meta["inputs"]["setup"]["table"] == "laminate"
 
 
 def test_shapes_with_fe_overlay(tmp_path):
@@ -94,6 +101,7 @@ def test_threshold(tmp_path):
     meta = json.loads((tmp_path / "threshold_screen_intensity.json").read_text())
     assert meta["fold"] == pytest.approx(30.3, abs=1.0)
     assert meta["inputs"]["setup"]["offset_um"] == 2.0
+    assert meta["inputs"]["free_strip_table_name"] == "fe"
 
 
 def test_laminate_command(tmp_path):

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from lcetaichi.analytic.free_strip import DEFAULT_TABLE, load_free_strip_table
+from lcetaichi.analytic.free_strip import (DEFAULT_TABLE, FE_TABLE, LAMINATE_TABLE,
+                                           load_free_strip_table)
 from lcetaichi.analytic.laminate import (TABLE_COLUMNS, LaminateParams, free_strip_state,
                                          intensity_profile, write_free_strip_table)
 
@@ -82,9 +83,20 @@ def test_table_roundtrip_and_interpolation(tmp_path):
         table.props(150.0)
 
 
-def test_packaged_table_is_the_laminate_default():
+def test_packaged_table_is_the_fe_default():
+    """The default is the shipped FE table (``lcetaichi free-strip``); the laminate estimate
+    stays available by name."""
     table = load_free_strip_table()
-    assert table.source == str(DEFAULT_TABLE)
+    assert DEFAULT_TABLE == FE_TABLE and table.source == str(FE_TABLE)
+    assert load_free_strip_table("fe").source == str(FE_TABLE)
     assert set(TABLE_COLUMNS) <= set(table.columns)
-    assert table.props(60.0).length_ratio == pytest.approx(free_strip_state(60.0).length_ratio,
-                                                           rel=1e-9)
+    assert table.intensity_range == (0.0, 200.0)
+    assert any("lcetaichi free-strip" in h for h in table.header)
+    assert any("penetration_depth_um = 4.56" in h for h in table.header)
+    row = list(table.columns["intensity_mW_cm2"]).index(60.0)
+    assert table.props(60.0).length_ratio == pytest.approx(table.columns["length_ratio"][row],
+                                                           rel=1e-12)
+    laminate = load_free_strip_table("laminate")
+    assert laminate.source == str(LAMINATE_TABLE)
+    assert laminate.props(60.0).length_ratio == pytest.approx(free_strip_state(60.0).length_ratio,
+                                                              rel=1e-9)

@@ -93,6 +93,26 @@ def test_pinned_ends_are_moment_free_under_light():
         ends = s.sample(np.array([0.0, 1.0]))
         np.testing.assert_allclose(ends["dtheta"], s.regions.kappa[[0, -1]], atol=1e-9)
         assert ends["x"][1] == pytest.approx(pb.span, abs=1e-12)
+        assert abs(ends["y"][1]) < 1e-12
+
+
+def test_tensile_state_when_the_light_overshoots_the_end_shortening():
+    """Pinned ends under a strong aperture: the lit curvature alone asks for more contour
+    than eps leaves (the constraint residual is positive even at P = 0), so the up state is
+    held in TENSION (P < 0, cosh/sinh instead of sines); both tables."""
+    for table in ("fe", "laminate"):
+        pb = _lit_problem("aperture", width=300.0, intensity=45.0, ends="pinned", table=table)
+        up = solve_state(pb, "up")
+        assert up is not None and up.force < 0 and up.mid_deflection > 0
+        a = np.linspace(0.0, 1.0, 20001)
+        s = up.sample(a)
+        # the constraint by quadrature, independently of the closed-form integrals
+        x_end = np.sum(np.diff(a) * 0.5 * (1 - s["theta"][1:] ** 2 / 2 + 1 - s["theta"][:-1] ** 2 / 2)
+                       * np.where(up.regions.lit[np.clip(np.searchsorted(up.regions.edges, a[1:])
+                                                          - 1, 0, 2)], pb.lit.length_ratio, 1.0))
+        assert x_end == pytest.approx(pb.span, abs=1e-5)  # quadrature across the edges
+        assert np.all(np.isinf(up.wavelengths()))
+        assert up.energy < solve_state(pb, "down").energy
 
 
 def test_euler_lagrange_inside_regions():

@@ -44,7 +44,8 @@ def _common(p: argparse.ArgumentParser, mask: bool = True) -> None:
     p.add_argument("--ends", choices=("clamped", "pinned"), default="clamped")
     p.add_argument("--stiffness-exponent", type=float, default=2.0,
                    help="bending stiffness ~ h^p / l (SPEC: p = 2; plate theory: 3)")
-    p.add_argument("--table", metavar="CSV", help="free-strip table (default: packaged one)")
+    p.add_argument("--table", metavar="fe|laminate|CSV",
+                   help="free-strip table: fe (default, shipped FE table), laminate, or a CSV path")
     p.add_argument("--elements", type=int, default=None, help="elements of the discrete model")
     p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT, help=f"output folder ({DEFAULT_OUT})")
 

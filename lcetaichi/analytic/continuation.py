@@ -131,33 +131,39 @@ def follow_branch(model_at: Callable[[float], KktModel], start: DiscreteState, p
     def lowest(U, p):
         return model_at(p).state(U[:nz], U[nz:]).lowest_eigenvalue
 
-    def refine_fold(U, p, t, h):
-        """Walk from a point before the fold with steps h, then h/8, until dp/ds changes sign;
-        the fold from a parabola through the last three points, and the eigenvalue there."""
-        for _level in range(2):
-            trail = [(0.0, U, p, t)]
-            s_loc = 0.0
-            for _ in range(40):
+    def refine_fold(U, p, t, h, levels: int = 3):
+        """Walk from a point before the fold with steps h, h/8, h/64 (each level restarting
+        at the last point before the fold) until dp/ds changes sign; then one more step past
+        it.  The fold from a parabola p(s) through the last three points of the finest walk
+        (points of one walk share one arclength), and the lowest eigenvalue there from a
+        parabola through the same points (it is smooth in s through a fold)."""
+        for _level in range(levels):
+            walk = [(0.0, U, p)]
+            for k in range(40):
                 out = correct(U + h * t[:-1], p + h * t[-1], t)
                 if out is None:
                     return None
                 U2, p2, _it = out
                 t2 = tangent(U2, p2, t)
-                s_loc += h
-                trail.append((s_loc, U2, p2, t2))
+                walk.append(((k + 1) * h, U2, p2))
                 if np.sign(t2[-1]) != np.sign(t[-1]):
                     break
                 U, p, t = U2, p2, t2
             else:
                 return None
             h /= 8.0
-        (s0, U0, p0_, _), (s1, U1, p1, _), (s2, U2, p2, _) = (trail + trail)[-3:] if len(trail) < 3 \
-            else trail[-3:]
-        c = np.polyfit([s0, s1, s2], [p0_, p1, p2], 2)
-        s_star = -c[1] / (2 * c[0]) if c[0] != 0 else s1
-        e1, e2 = lowest(U1, p1), lowest(U2, p2)
-        f = (s_star - s1) / (s2 - s1) if s2 != s1 else 0.0
-        return float(np.polyval(c, s_star)), float(e1 + f * (e2 - e1))
+        h *= 8.0
+        out = correct(U2 + h * t2[:-1], p2 + h * t2[-1], t2)  # one step beyond the fold
+        if out is None:
+            return None
+        walk.append((walk[-1][0] + h, out[0], out[1]))
+        near = walk[-3:]
+        x = np.array([(q[0] - walk[-2][0]) / h for q in near])  # -1, 0, 1
+        c = np.polyfit(x, [q[2] for q in near], 2)
+        x_star = -c[1] / (2 * c[0]) if c[0] != 0 else x[1]
+        x_star = float(np.clip(x_star, -1.0, 0.0))  # the fold lies in the last bracket
+        e = np.polyfit(x, [lowest(q[1], q[2]) for q in near], 2)
+        return float(np.polyval(c, x_star)), float(np.polyval(e, x_star))
 
     unknowns: list[np.ndarray] = []
 

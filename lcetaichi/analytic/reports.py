@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, replace
+from pathlib import Path
 
 import numpy as np
 
 from lcetaichi.analytic.blas import blas_threads
 from lcetaichi.analytic.kkt import DiscreteState
 from lcetaichi.analytic.equilibria import DEFAULT_ELEMENTS, lowest_states, problem_at
-from lcetaichi.analytic.free_strip import FreeStripTable, load_free_strip_table
+from lcetaichi.analytic.free_strip import TABLE_NAMES, FreeStripTable, load_free_strip_table
 from lcetaichi.analytic.phase import island_bounds, phase_diagram, snap_threshold
 from lcetaichi.analytic.problem import BeamSetup, energy_scale
 from lcetaichi.analytic.small_angle import SmallAngleState
@@ -22,9 +23,18 @@ from lcetaichi.analytic.small_angle import SmallAngleState
 __all__ = ["energies_report", "shapes_report", "phase_report", "threshold_report", "inputs_of"]
 
 
+def table_name(source: str) -> str:
+    """``fe`` / ``laminate`` for the packaged tables, ``custom`` for any other file."""
+    for name, path in TABLE_NAMES.items():
+        if Path(source).resolve() == path.resolve():
+            return name
+    return "custom"
+
+
 def inputs_of(setup: BeamSetup, table: FreeStripTable, **extra) -> dict:
     """Every input of a report: the setup, the table (path and header) and extras."""
     return {"setup": asdict(setup), "free_strip_table": table.source,
+            "free_strip_table_name": table_name(table.source),
             "free_strip_table_header": table.header, "energy_scale": energy_scale(setup), **extra}
 
 
@@ -40,7 +50,8 @@ def _small_summary(s: SmallAngleState | None, setup: BeamSetup) -> dict | None:
             "alpha_start": reg.edges[j], "alpha_end": reg.edges[j + 1],
             "length_ratio": reg.length_ratio[j], "stiffness": reg.stiffness[j],
             "kappa_per_alpha": reg.kappa[j],
-            "omega_per_alpha": s.omega[j],
+            "omega_per_alpha": float(np.real(s.omega[j])) if s.force > 0 else float(
+                -np.imag(s.omega[j])),  # tension: the decay rate, omega = i nu
             "wavelength_material_um": s.wavelengths()[j] * L0,
             "wavelength_lab_um": s.lab_wavelengths()[j] * L0,
         })

@@ -115,7 +115,10 @@ class SmallAngleState:
         return "up" if self.mid_deflection > 0 else "down"
 
     def wavelengths(self) -> np.ndarray:
-        """Wavelength ``2 pi / omega_j`` per region, in alpha units (material, units of L0)."""
+        """Wavelength ``2 pi / omega_j`` per region, in alpha units (material, units of L0);
+        infinite for a state under tension (``force < 0``: no oscillation, cosh/sinh)."""
+        if self.force <= 0:
+            return np.full(self.omega.shape, np.inf)
         return 2.0 * np.pi / self.omega
 
     def lab_wavelengths(self) -> np.ndarray:
@@ -130,8 +133,8 @@ class SmallAngleState:
             ip, ip2 = _integrals(self.a[j], self.c[j], self.omega[j], width)
             C = self.offset
             l = r.length_ratio[j]
-            dx.append(l * (width - 0.5 * (ip2 + 2 * C * ip + C * C * width)))
-            dy.append(l * (ip + C * width))
+            dx.append(np.real(l * (width - 0.5 * (ip2 + 2 * C * ip + C * C * width))))
+            dy.append(np.real(l * (ip + C * width)))
         return (np.concatenate([[0.0], np.cumsum(dx)]), np.concatenate([[0.0], np.cumsum(dy)]))
 
     def sample(self, alpha: np.ndarray) -> dict[str, np.ndarray]:
@@ -151,7 +154,7 @@ class SmallAngleState:
         ip, ip2 = _integrals(a, c, w, t)
         x = x0[j] + l * (t - 0.5 * (ip2 + 2 * C * ip + C * C * t))
         y = y0[j] + l * (ip + C * t)
-        return {"theta": psi + C, "dtheta": dpsi, "x": x, "y": y}
+        return {"theta": np.real(psi) + C, "dtheta": np.real(dpsi), "x": np.real(x), "y": np.real(y)}
 
     def alpha_at_x(self, x_lab: float) -> float:
         """Material point whose small-angle lab position is ``x_lab`` (x increases with alpha)."""
@@ -174,6 +177,7 @@ def _transfer(P: np.ndarray, reg: Regions, ends: str):
     ``a, c`` of shape (n_regions, nP, 3) = (forcing, u1, u2).
     """
     P = np.atleast_1d(np.asarray(P, dtype=float))
+    P = np.where(P == 0.0, 1e-12, P)  # P = 0 is a removable singularity of the sine forms
     nP = P.size
     psi = np.zeros((nP, 3))
     m = np.zeros((nP, 3))
@@ -187,7 +191,9 @@ def _transfer(P: np.ndarray, reg: Regions, ends: str):
     int_l_psi = np.zeros((nP, 3))
     a_all, c_all, w_all = [], [], []
     for l, b, k, width in zip(reg.length_ratio, reg.stiffness, reg.kappa, reg.widths):
-        w = np.sqrt(P * l / b)[:, None]
+        # tension (P < 0): omega imaginary, the sines become sinh/cosh; every quantity the
+        # callers use is an even analytic function of omega, hence real
+        w = np.emath.sqrt(P * l / b)[:, None]
         a = psi
         c = (m / b + k * forcing) / w
         s, co = np.sin(w * width), np.cos(w * width)
@@ -237,12 +243,12 @@ def _g_of_P(P, reg: Regions, ends: str, eps_eff: float) -> np.ndarray:
                   -D[:, 1, 0] * f[:, 0] + D[:, 0, 0] * f[:, 1]], axis=1) / det[:, None]
     a, c = _coefficients(ac, cc, u)
     g, _e = _constraint_and_energy(reg, a, c, w, u[:, 0], eps_eff)
-    return g
+    return np.real(g)
 
 
 def _det_of_P(P, reg: Regions, ends: str) -> np.ndarray:
     D = _transfer(P, reg, ends)[0]
-    return D[:, 0, 0] * D[:, 1, 1] - D[:, 0, 1] * D[:, 1, 0]
+    return np.real(D[:, 0, 0] * D[:, 1, 1] - D[:, 0, 1] * D[:, 1, 0])
 
 
 def _make_state(P: float, u: np.ndarray, reg: Regions, ends: str, prestrain: float
@@ -250,8 +256,10 @@ def _make_state(P: float, u: np.ndarray, reg: Regions, ends: str, prestrain: flo
     _D, _f, ac, cc, w = _transfer(np.array([P]), reg, ends)
     a, c = _coefficients(ac, cc, u[None, :])
     _g, energy = _constraint_and_energy(reg, a, c, w, np.array([u[0]]), reg.contour - (1 - prestrain))
-    state = SmallAngleState(reg, ends, prestrain, float(P), float(u[0]), a[:, 0], c[:, 0], w[:, 0],
-                            energy=float(energy[0]))
+    if P > 0:  # keep real arrays for compression; tension keeps the imaginary omega
+        a, c, w = np.real(a), np.real(c), np.real(w)
+    state = SmallAngleState(reg, ends, prestrain, float(P), float(np.real(u[0])), a[:, 0], c[:, 0],
+                            w[:, 0], energy=float(np.real(energy[0])))
     x_mid = 0.5 * (1.0 - prestrain)
     grid = state.sample(np.linspace(0.0, 1.0, 257))
     state.mid_deflection = float(np.interp(x_mid, grid["x"], grid["y"]))
@@ -284,7 +292,12 @@ def solve_family(reg: Regions, prestrain: float, ends: str = "clamped", modes: f
         # f is O(kappa / omega) unless the forcing cancels exactly (dark, or a uniform kappa
         # that clamped ends do not feel): then the pole itself carries the up/down pair
         scale = np.linalg.norm(f[0]) + np.max(np.abs(reg.kappa)) / np.sqrt(pn)
-        consistent = abs(U[:, 1] @ f[0]) <= 1e-9 * scale or np.linalg.norm(f[0]) == 0.0
+        # (a forcing that only rounding leaves, e.g. a table row at I = 0 that is 1e-15 off
+        # the dark values, puts the two flanking roots within ~1e-13 pn of the pole, closer
+        # than the sampling below resolves: the pole pair is then the answer to that accuracy)
+        f_perp = abs(U[:, 1] @ f[0])
+        consistent = (f_perp <= 1e-9 * scale or f_perp <= 1e-11 * sv[0]
+                      or np.linalg.norm(f[0]) == 0.0)
         if consistent:
             up = Vt[0] * (U[:, 0] @ f[0]) / sv[0]
             v = Vt[1]
@@ -303,8 +316,12 @@ def solve_family(reg: Regions, prestrain: float, ends: str = "clamped", modes: f
         else:
             offs = np.geomspace(1e-13 * pn, 0.02 * pn, 24)
             samples += [pn - offs, pn + offs]
+    # tensile states (P < 0: no buckling eigenvalue there, g is smooth and tends to -eps_eff):
+    # a strong favourable curvature can overshoot the end shortening even at P = 0
+    # (moderate tension only: for nu = sqrt(-P l/b) >> 1 the cosh/sinh forms cancel badly)
+    samples.append(-np.geomspace(1e-4, 1e2, 40) * root**2)
     P_all = np.unique(np.concatenate(samples))
-    P_all = P_all[P_all > 0]
+    P_all = P_all[P_all != 0]
     g = _g_of_P(P_all, reg, ends, eps_eff)
     for i in np.nonzero((np.sign(g[1:]) != np.sign(g[:-1])) & np.isfinite(g[1:]) & np.isfinite(g[:-1]))[0]:
         lo, hi = P_all[i], P_all[i + 1]
@@ -313,7 +330,11 @@ def solve_family(reg: Regions, prestrain: float, ends: str = "clamped", modes: f
         pr = brentq(lambda p: _g_of_P(np.array([p]), reg, ends, eps_eff)[0], lo, hi,
                     xtol=1e-15, rtol=1e-15)
         D, f, *_ = _transfer(np.array([pr]), reg, ends)
-        states.append(_make_state(pr, np.linalg.solve(D[0], f[0]), reg, ends, prestrain))
+        state = _make_state(pr, np.real(np.linalg.solve(D[0], f[0])), reg, ends, prestrain)
+        end = state.sample(np.array([1.0]))
+        if pr < 0 and not (abs(end["x"][0] - (1.0 - prestrain)) < 1e-8 and abs(end["y"][0]) < 1e-8):
+            continue  # a tensile root lost to cancellation, not an equilibrium
+        states.append(state)
     return states
 
 
