@@ -31,7 +31,7 @@ def save(out_dir: Path, sim, recorder, stage: int, t0: float, reports: list, dri
         "node_f": eng.node_f.to_numpy(), "node_cis": eng.node_cis.to_numpy(),
         "dissipated": np.array(eng.energy_dissipated[None]),
         "time_mech": np.array(sim.time_mech), "steps": np.array(sim.steps),
-        "chunks": np.array(sim.chunks), "spacing_at_measure": np.array(sim.spacing_at_measure),
+        "chunks": np.array(sim.chunks), "dt_scale": np.array(sim.dt_scale), "spacing_at_measure": np.array(sim.spacing_at_measure),
         "dt": np.array(sim.dt), "record_steps": np.array(sim.record_steps), "stage_index": np.array(stage), "stage_t0": np.array(t0),
         "recorder_every": np.array(recorder.every), "recorder_count": np.array(recorder.count),
     }
@@ -72,6 +72,7 @@ def restore(sim, recorder, state: dict) -> None:
     sim.time_mech = float(state["time_mech"])
     sim.steps = int(state["steps"])
     sim.chunks = int(state["chunks"])
+    sim.dt_scale = float(state["dt_scale"])
     sim.spacing_at_measure = float(state["spacing_at_measure"])
     sim.dt = float(state["dt"])
     sim.stability = state["meta"]["stability"]

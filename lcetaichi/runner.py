@@ -82,6 +82,7 @@ class Simulation:
         self.time_mech = 0.0
         self.steps = 0
         self.chunks = 0
+        self.dt_scale = 1.0  # halved after each blow-up that a smaller step fixes
         self.stress_scale = mat.shear_modulus * self.mesh.node_spacing
         self._lay_initial_state()
         self.warnings = []
@@ -98,7 +99,7 @@ class Simulation:
         stage start: a stage's cis field and the shape it leaves change the fastest frequency
         (a fully isomerized strip is 25 % shorter, so its elements are too)."""
         self.stability = stable_time_step(self.engine)
-        self.dt = self.scene.mesh.dt_factor * self.stability["dt_limit"]
+        self.dt = self.scene.mesh.dt_factor * self.dt_scale * self.stability["dt_limit"]
         self.record_steps = max(MIN_RECORD_STEPS, int(round(RECORD_RADIANS / self.omega1 / self.dt)))
         self.spacing_at_measure = self.min_spacing(self.engine.positions())
 
@@ -150,7 +151,7 @@ class Simulation:
 def diagnose(status: int, sim: Simulation) -> str:
     """What went wrong, and what to change."""
     dtf = sim.scene.mesh.dt_factor
-    if dtf > 1.0 and status & (STATUS_NONFINITE | STATUS_INVERTED):
+    if dtf > 1.0 and status & (STATUS_NONFINITE | STATUS_INVERTED | STATUS_LOCKUP):
         return (f"time step {dtf:.2g}x the stability limit: lower mesh.dt_factor to 1 or below "
                 f"(numerical blow-up at t = {sim.time:.4g} s)")
     if status & STATUS_LOCKUP:
@@ -284,6 +285,17 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
                 eng.set_positions(x, v)
                 eng.set_cis(c)
                 sim.time_mech = t
+                if scene.mesh.dt_factor <= 1.0 and sim.dt_scale > 0.2:
+                    # at or below the measured limit a blow-up means the state stiffened within
+                    # the chunk: retry it from the last good state with half the step
+                    sim.dt_scale *= 0.5
+                    sim.update_time_step()
+                    msg = (f"blow-up at t = {sim.time:.4g} s with mesh.dt_factor = "
+                           f"{scene.mesh.dt_factor:g}: retried from the last good state with the "
+                           f"time step halved (x{sim.dt_scale:g})")
+                    sim.warnings.append(msg)
+                    warnings.warn(msg, RuntimeWarning, stacklevel=2)
+                    continue
                 recorder.snapshot(k)
                 raise RunError(diagnose(status, sim))
             energies = eng.energies()

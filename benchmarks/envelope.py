@@ -1,0 +1,391 @@
+"""The stability envelope (SPEC section 8), measured.
+
+Two base scenes, each swept one axis at a time over the extremes:
+
+* ``free``    -- a free strip (200 um, 2 rows) lit uniformly for a short stage;
+* ``aperture``-- a clamped, pre-strained strip (300 um, 2 rows): a dark "steady" relax capped by
+                 ``dynamics.max_steady_s``, then a short aperture stage.
+
+Axes: intensity 0, 1, 45, 1e3, 1e5 mW/cm^2; thickness 5, 30, 200 um; prestrain 0, 0.1, 0.3, 0.5
+(clamped only); bulk/shear modulus ratio 10, 49, 1000; Gent Jm 3, 30, 1000; mesh.dt_factor
+0.5, 0.9, 1.0, 1.5, 3; mesh.rows 2, 8, 32; float_bits 32, 64.  Plus the remedy cases (scenes
+built to reach each stop message).  Durations are tiny (hundredths of a physical second): the
+envelope is about whether the integrator and the model stay sane at the extremes, not about the
+physics each case would reach after a long run.
+
+Each case runs in its own process (``--worker``: float_bits differs between cases and
+``backend.init`` re-inits Taichi) through ``run_scene``, then is classified from what it wrote:
+
+* physical     -- completed; outputs pass every check below;
+* stopped      -- stopped with a RunError; the message is recorded with whether it names a
+                  remedy key (mesh.dt_factor, material.gent_Jm, mesh.rows, ...); the kept
+                  trajectory/snapshots must still pass every check;
+* NON-PHYSICAL -- any check fails: a NaN/inf in trajectory.npz or summary.json, a cis fraction
+                  n_c = 1 - n_t outside [0, 1], an inverted element (det F <= 0 at a Q9 quadrature
+                  point of the last snapshot, from snap_x and ``build_strip_mesh(...).qp_grad``),
+                  or the mechanical energy (elastic + nematic + kinetic) growing in a stage with no
+                  source (dark or zero intensity, no cis present);
+* error        -- anything else (a traceback, a timeout).
+
+    python3 benchmarks/envelope.py                    # every case, table + docs/stability.md
+    python3 benchmarks/envelope.py --only free-I --no-docs
+    python3 benchmarks/envelope.py --list
+
+Exit status 1 when any case is NON-PHYSICAL or an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "stability.md"
+JSON_OUT = ROOT / "docs" / "stability.json"
+COMMAND = "python3 benchmarks/envelope.py"
+
+MU_KPA = 570.0
+REMEDY_KEYS = ("mesh.dt_factor", "material.gent_Jm", "mesh.rows", "dynamics.mass_damping_ratio",
+               "material.coupling")
+ENERGY_TOL = 1e-3  # relative growth allowed in a source-free stage (round-off, sampling)
+
+FREE = {
+    "name": "env-free",
+    "strip": {"boundary": "free", "length_um": 200.0, "thickness_um": 30.0, "prestrain": 0.0,
+              "initial": "flat"},
+    "mesh": {"rows": 2},
+    "output": {"render": False, "snapshots": 20},
+    "stages": [{"mask": "uniform", "intensity_mW_cm2": 45.0, "duration": 0.02}],
+}
+
+APERTURE = {
+    "name": "env-aperture",
+    "strip": {"boundary": "clamped", "length_um": 300.0, "thickness_um": 30.0, "prestrain": 0.3},
+    "mesh": {"rows": 2},
+    "dynamics": {"max_steady_s": 0.01},
+    "output": {"render": False, "snapshots": 20},
+    "stages": [{}, {"mask": "aperture", "width_um": 100.0, "intensity_mW_cm2": 45.0,
+                    "duration": 0.02}],
+}
+
+BASES = {"free": FREE, "aperture": APERTURE}
+
+
+def bulk(ratio: float) -> float:
+    """material.bulk_modulus_MPa for K / mu = ratio."""
+    return ratio * MU_KPA * 1e-3
+
+
+def _cases() -> list[dict]:
+    cases = []
+
+    def add(name, base, **over):
+        cases.append({"name": name, "base": base, "overrides": over})
+
+    for b in ("free", "aperture"):
+        lit = "stages.-1."
+        for I, label in ((0.0, "0"), (1.0, "1"), (45.0, "45"), (1e3, "1e3"), (1e5, "1e5")):
+            add(f"{b}-I{label}", b, **{lit + "intensity_mW_cm2": I})
+        add(f"{b}-h5", b, **{"strip.thickness_um": 5.0})
+        over = {"strip.thickness_um": 200.0, "strip.length_um": 1000.0}
+        if b == "aperture":
+            over["stages.-1.width_um"] = 300.0
+        add(f"{b}-h200", b, **over)
+        if b == "aperture":
+            for eps in (0.0, 0.1, 0.5):
+                add(f"{b}-eps{eps:g}", b, **{"strip.prestrain": eps})
+        for r in (10, 1000):
+            add(f"{b}-K{r}mu", b, **{"material.bulk_modulus_MPa": bulk(r), lit + "duration": 0.005})
+        for jm in (3.0, 1000.0):
+            add(f"{b}-Jm{jm:g}", b, **{"material.gent_Jm": jm})
+        for f in (0.9, 1.0, 1.5, 3.0):
+            add(f"{b}-dt{f:g}", b, **{"mesh.dt_factor": f})
+        add(f"{b}-rows8", b, **{"mesh.rows": 8, lit + "duration": 0.005})
+        over = {"mesh.rows": 32, "strip.length_um": 120.0, lit + "duration": 0.001,
+                "dynamics.max_steady_s": 0.001}
+        if b == "aperture":
+            over["stages.-1.width_um"] = 40.0
+        else:
+            del over["dynamics.max_steady_s"]
+        add(f"{b}-rows32", b, **over)
+        add(f"{b}-f32", b, **{"mesh.float_bits": 32})
+        add(f"{b}-f32-I1e5", b, **{"mesh.float_bits": 32, lit + "intensity_mW_cm2": 1e5})
+    # remedy cases: each reaches one stop message (tests/test_envelope.py runs them too)
+    add("remedy-lockup", "free", **{"material.gent_Jm": 0.5, "material.coupling": 10.0,
+                                    "stages.-1.intensity_mW_cm2": 1e5})
+    add("remedy-dt", "aperture", **{"mesh.dt_factor": 3.0, "stages.-1.duration": 0.005})
+    # the bases themselves (intensity 45, thickness 30, prestrain 0.3, K 49 mu, Jm 30, dt 0.5,
+    # rows 2, float64)
+    add("free-base", "free")
+    add("aperture-base", "aperture")
+    return cases
+
+
+CASES = _cases()
+
+
+def set_path(d: dict, path: str, value) -> None:
+    """Set a dotted key; `stages.N.key` indexes the stage list (N may be negative)."""
+    parts = path.split(".")
+    node = d
+    for p in parts[:-1]:
+        node = node[int(p)] if isinstance(node, list) else node.setdefault(p, {})
+    node[parts[-1]] = value
+
+
+def scene_dict(case: dict) -> dict:
+    d = copy.deepcopy(BASES[case["base"]])
+    d["name"] = f"env-{case['name']}"
+    for k, v in case["overrides"].items():
+        set_path(d, k, v)
+    return d
+
+
+# ---- checks on the outputs ---------------------------------------------------------------
+
+def _finite_json(obj, path="") -> list[str]:
+    bad = []
+    if isinstance(obj, float) and not math.isfinite(obj):
+        bad.append(path)
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            bad += _finite_json(v, f"{path}.{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            bad += _finite_json(v, f"{path}[{i}]")
+    return bad
+
+
+def min_det_f(traj, index: int = -1) -> float:
+    """Smallest det F over every Q9 quadrature point of snapshot `index`.  The shape gradients
+    are `build_strip_mesh(...).qp_grad` of one element of the run's element size (the mesh is
+    uniform); connectivity and reference nodes come from trajectory.npz itself."""
+    from lcetaichi.mesh import build_strip_mesh
+
+    X, elems = traj["node_X"], traj["elem_nodes"]
+    e0 = X[elems[0]]
+    ex, ey = np.ptp(e0[:, 0]), np.ptp(e0[:, 1])
+    ny = (int(traj["grid_shape"][1]) - 1) // 2
+    mesh = build_strip_mesh(np.ptp(X[:, 0]), np.ptp(X[:, 1]), ny, aspect=ex / ey)
+    assert mesh.node_count == len(X) and np.allclose(mesh.node_X, X), "mesh does not match the run"
+    grad = mesh.qp_grad
+    x = traj["snap_x"][index]
+    F = np.einsum("eai,gaj->egij", x[elems], grad)  # (E, 9, 2, 2)
+    det = F[..., 0, 0] * F[..., 1, 1] - F[..., 0, 1] * F[..., 1, 0]
+    return float(det.min())
+
+
+def check_outputs(out: Path) -> dict:
+    """The physical checks on a run's summary.json and trajectory.npz."""
+    problems = []
+    summary = json.loads((out / "summary.json").read_text())
+    bad = _finite_json({k: v for k, v in summary.items() if k != "scene"})
+    if bad:
+        problems.append("non-finite in summary.json: " + ", ".join(bad[:4]))
+    traj = np.load(out / "trajectory.npz")
+    for key in traj.files:
+        a = traj[key]
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            problems.append(f"non-finite in trajectory.npz:{key}")
+    cis = traj["snap_cis"]
+    cmin, cmax = float(cis.min()), float(cis.max())
+    if cmin < -1e-9 or cmax > 1 + 1e-9:
+        problems.append(f"n_c outside [0, 1]: [{cmin:.3g}, {cmax:.3g}]")
+    detmin = min_det_f(traj) if np.all(np.isfinite(traj["snap_x"][-1])) else float("nan")
+    if not detmin > 0:
+        problems.append(f"inverted element at the last snapshot (min det F = {detmin:.3g})")
+    # energy in source-free stages: dark (or zero intensity) and no cis anywhere in the stage
+    growth = 0.0
+    stages = summary["scene"]["stages"]
+    E = traj["energy_elastic"] + traj["energy_nematic"] + traj["energy_kinetic"]
+    area = summary["scene"]["strip"]["length_um"] * summary["scene"]["strip"]["thickness_um"] * 1e-12
+    floor = MU_KPA * 1e3 * area * 1e-9
+    for k, st in enumerate(stages):
+        lit = st.get("light") == "on" and (st.get("intensity_mW_cm2") or 0) > 0
+        sel = traj["stage"] == k
+        ssel = traj["snap_stage"] == k
+        if lit or st.get("cis_fraction") is not None or sel.sum() < 2:
+            continue
+        if ssel.any() and cis[ssel].max() > 1e-12:
+            continue
+        e = E[sel]
+        g = float((np.max(e) - e[0]) / max(abs(e[0]), floor))
+        growth = max(growth, g)
+        if g > ENERGY_TOL and np.max(e) > e[0] + floor:
+            problems.append(f"energy grew {g:.3g}x its start in source-free stage {k}")
+    return {"problems": problems, "cis_range": [cmin, cmax], "min_det_F": detmin,
+            "source_free_energy_growth": growth, "snapshots": int(len(traj["snap_time"])),
+            "samples": int(len(traj["time"])), "status": summary["status"],
+            "message": summary["message"], "steps": summary["steps"],
+            "dt_over_limit": summary["time_step_s"] / summary["time_step_limit_s"],
+            "final_state": summary["final_state"], "run_wall_s": summary["wall_s"]}
+
+
+def run_case(case: dict, out: Path) -> dict:
+    """In this process: run one case into `out` and classify it."""
+    import warnings
+
+    from lcetaichi.errors import RunError
+    from lcetaichi.runner import run_scene
+    from lcetaichi.scene import scene_from_dict
+
+    scene = scene_from_dict(scene_dict(case))
+    t0 = time.perf_counter()
+    error = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            run_scene(scene, out, quiet=True, force=True)
+        except RunError as err:
+            error = str(err)
+    res = {"name": case["name"], "base": case["base"], "overrides": case["overrides"],
+           "wall_s": time.perf_counter() - t0}
+    res.update(check_outputs(out))
+    if res["problems"]:
+        res["class"] = "NON-PHYSICAL"
+    elif error is not None:
+        res["class"] = "stopped"
+        res["message"] = error
+        res["names_remedy"] = [k for k in REMEDY_KEYS if k in error]
+    else:
+        res["class"] = "physical"
+    return res
+
+
+def run_case_subprocess(case: dict, timeout: float = 600.0) -> dict:
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as td:
+        try:
+            proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--worker",
+                                   json.dumps(case), td], capture_output=True, text=True,
+                                  timeout=timeout, cwd=ROOT)
+        except subprocess.TimeoutExpired:
+            return {"name": case["name"], "base": case["base"], "overrides": case["overrides"],
+                    "class": "error", "message": f"timeout after {timeout:g} s",
+                    "process_wall_s": time.perf_counter() - t0}
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    if proc.returncode != 0 or not lines:
+        return {"name": case["name"], "base": case["base"], "overrides": case["overrides"],
+                "class": "error", "message": (proc.stderr.strip().splitlines() or ["?"])[-1],
+                "process_wall_s": time.perf_counter() - t0}
+    res = json.loads(lines[-1])
+    res["process_wall_s"] = time.perf_counter() - t0
+    return res
+
+
+# ---- report ------------------------------------------------------------------------------
+
+def _fmt_over(over: dict) -> str:
+    return ", ".join(f"{k.replace('stages.-1.', 'lit.')}={v:g}" if isinstance(v, float)
+                     else f"{k.replace('stages.-1.', 'lit.')}={v}" for k, v in over.items()) or "(base)"
+
+
+def table(results: list[dict]) -> str:
+    head = ("| case | overrides | class | steps | n_c range | min det F | wall s | message |\n"
+            "|---|---|---|---:|---|---:|---:|---|\n")
+    rows = []
+    for r in results:
+        cr = r.get("cis_range")
+        msg = (r.get("message") or "").split(" (last good")[0]
+        msg = re.sub(r"\s+", " ", msg).replace("|", "/")
+        if r.get("problems"):
+            msg = "; ".join(r["problems"])
+        rows.append(f"| {r['name']} | {_fmt_over(r['overrides'])} | {r['class']} | "
+                    f"{r.get('steps', '')} | "
+                    f"{'' if cr is None else f'{cr[0]:.2g}..{cr[1]:.2g}'} | "
+                    f"{'' if r.get('min_det_F') is None else format(r['min_det_F'], '.3g')} | "
+                    f"{r.get('process_wall_s', r.get('wall_s', 0)):.1f} | {msg} |")
+    return head + "\n".join(rows) + "\n"
+
+
+def counts(results: list[dict]) -> dict:
+    c = {"cases": len(results)}
+    for k in ("physical", "stopped", "NON-PHYSICAL", "error"):
+        c[k] = sum(r["class"] == k for r in results)
+    return c
+
+
+DOC_HEAD = """# Stability envelope (SPEC section 8)
+
+Measured by `benchmarks/envelope.py`; regenerate this page (and `docs/stability.json`) with
+
+    {command}
+
+Two bases, swept one axis at a time: **free** -- a free strip, 200 um x 30 um, 2 rows, lit
+uniformly at 45 mW/cm^2 for 0.02 s; **aperture** -- a clamped strip, 300 um x 30 um, prestrain
+0.3, 2 rows, a dark steady relax capped at `dynamics.max_steady_s = 0.01`, then a 100 um
+aperture at 45 mW/cm^2 for 0.02 s.  Base values: K = 49 mu, Jm = 30, dt_factor 0.5, float64.
+`lit.` is the last (lit) stage.  Durations are deliberately tiny (the machine that measured this
+was shared): the envelope tests whether the integrator and model stay sane at each extreme.
+
+Classes: **physical** -- completed, and the outputs pass every check (no NaN/inf in
+`trajectory.npz` or `summary.json`, cis fraction n_c = 1 - n_t in [0, 1], no inverted element:
+det F > 0 at every quadrature point of the last snapshot, mechanical energy not growing in a
+source-free stage); **stopped** -- the run raised `RunError` with a message naming the cause and
+the scene key to change, and the kept trajectory and last snapshot pass the same checks;
+**NON-PHYSICAL** -- a check failed (a bug: reported, never expected); **error** -- a crash.
+
+Test suite: `tests/test_envelope.py` runs a representative subset and one test per stop message
+(`pytest tests/test_envelope.py`; the time-step message is `tests/test_run.py::
+test_time_step_above_the_limit_warns_then_stops_with_a_diagnosis`).
+
+"""
+
+
+def write_docs(results: list[dict], wall: float) -> None:
+    c = counts(results)
+    text = DOC_HEAD.format(command=COMMAND)
+    text += (f"**{c['cases']} cases: {c['physical']} physical, {c['stopped']} stopped cleanly, "
+             f"{c['NON-PHYSICAL']} non-physical, {c['error']} errors** "
+             f"({wall:.0f} s wall in all).\n\n")
+    text += table(results)
+    extra = DOC.read_text().split("<!-- notes -->", 1) if DOC.exists() else []
+    text += "\n<!-- notes -->" + (extra[1] if len(extra) == 2 else "\n")
+    DOC.write_text(text)
+    JSON_OUT.write_text(json.dumps({"counts": c, "results": results}, indent=1) + "\n")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--worker", nargs=2, metavar=("CASE_JSON", "OUT"), help=argparse.SUPPRESS)
+    p.add_argument("--only", help="run only the cases whose name contains this")
+    p.add_argument("--list", action="store_true", help="list the cases and exit")
+    p.add_argument("--no-docs", action="store_true", help="do not rewrite docs/stability.md")
+    p.add_argument("--timeout", type=float, default=600.0, help="seconds per case")
+    args = p.parse_args(argv)
+    if args.worker:
+        res = run_case(json.loads(args.worker[0]), Path(args.worker[1]))
+        print(json.dumps(res))
+        return 0
+    cases = [c for c in CASES if not args.only or args.only in c["name"]]
+    if args.list:
+        for c in cases:
+            print(c["name"], _fmt_over(c["overrides"]))
+        return 0
+    t0 = time.perf_counter()
+    results = []
+    for c in cases:
+        r = run_case_subprocess(c, args.timeout)
+        results.append(r)
+        print(f"{r['name']:22s} {r['class']:12s} {r.get('process_wall_s', 0):6.1f} s  "
+              f"{(r.get('message') or '; '.join(r.get('problems', [])))[:110]}", flush=True)
+    wall = time.perf_counter() - t0
+    print(table(results))
+    print(counts(results))
+    if not args.no_docs and not args.only:
+        write_docs(results, wall)
+    return 1 if any(r["class"] in ("NON-PHYSICAL", "error") for r in results) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
