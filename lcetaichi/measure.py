@@ -117,13 +117,3 @@ def energy_release(time: np.ndarray, stored: np.ndarray, t_snap: float, window: 
         return float("nan")
     return float(before.max() - after.min())
 
-
-def gent_usage(mesh: StripMesh, x: np.ndarray, jm: float) -> float:
-    """Largest (I1bar - 3) / Jm over all quadrature points: 1 is the Gent lock-up."""
-    xe = x[mesh.elem_nodes]  # (E, 9, 2)
-    F = np.einsum("eai,gaj->egij", xe, mesh.qp_grad)
-    J = F[..., 0, 0] * F[..., 1, 1] - F[..., 0, 1] * F[..., 1, 0]
-    I1 = np.einsum("egij,egij->eg", F, F) + 1.0
-    with np.errstate(invalid="ignore", divide="ignore"):
-        usage = (np.abs(J) ** (-2.0 / 3.0) * I1 - 3.0) / jm
-    return float(np.nanmax(usage))
