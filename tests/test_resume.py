@@ -80,7 +80,8 @@ def test_ctrl_c_ends_the_run_cleanly(tmp_path):
     scene = tmp_path / "resume.toml"
     scene.write_text(SCENE)
     out = tmp_path / "run"
-    proc = lcetaichi("run", str(scene), "--out", str(out))
+    # a long second stage, so the run is surely still going when the signal comes
+    proc = lcetaichi("run", str(scene), "--out", str(out), "--set", "stages.1.duration=20.0")
     deadline = time.time() + 300
     while time.time() < deadline and not (out / "checkpoint.npz").exists():
         time.sleep(0.05)
