@@ -50,7 +50,7 @@ def main(argv=None):
         row = {"scene": name, "preset": args.preset, "wall_s": time.perf_counter() - t}
         try:
             summary = json.loads((run_dir / "summary.json").read_text())
-            row.update({k: summary.get(k) for k in FIELDS if k in summary and k != "wall_s"})
+            row.update({k: summary.get(k) for k in FIELDS if k in summary and k not in ("wall_s", "scene", "preset")})
         except (OSError, ValueError):
             row.update(status="failed", message=proc.stderr.strip().splitlines()[-1:] or None)
         rows.append(row)
