@@ -6,8 +6,7 @@ comes from; a stage picks one driver:
   `PRESCRIBED_RAMP_RADIANS` of the first bending mode (switched on at once, a large cis
   fraction would deform the strip faster than the time step is re-measured);
 - `lcetaichi.light.LightDriver`: every other stage - light attenuated through the deformed
-  mesh and the isomerization ODE; a dark stage relaxes the cis field thermally;
-- `HeldCis`: keeps the field as it is (used only if the light module is absent).
+  mesh and the isomerization ODE; a dark stage relaxes the cis field thermally.
 """
 
 from __future__ import annotations
@@ -42,10 +41,6 @@ class CisDriver:
     def default_cap(self, mechanical_cap: float) -> float:
         """Longest a "steady" stage may run [mechanical s] when the scene sets no cap."""
         return mechanical_cap
-
-
-class HeldCis(CisDriver):
-    pass
 
 
 PRESCRIBED_RAMP_RADIANS = 2.0
@@ -89,15 +84,6 @@ def prescribed_cis(mesh, cis_fraction) -> np.ndarray:
 def make_driver(sim, stage) -> CisDriver:
     if stage.cis_fraction is not None:
         return PrescribedCis(sim, stage)
-    light_driver = _light_driver()
-    if light_driver is not None:
-        return light_driver(sim, stage)
-    return HeldCis(sim, stage)
+    from .light import LightDriver  # here, not at the top: light builds on CisDriver
 
-
-def _light_driver():
-    try:
-        from .light import LightDriver
-    except ImportError:
-        return None
-    return LightDriver
+    return LightDriver(sim, stage)
