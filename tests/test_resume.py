@@ -81,7 +81,9 @@ def test_ctrl_c_ends_the_run_cleanly(tmp_path):
     scene.write_text(SCENE)
     out = tmp_path / "run"
     # a long second stage, so the run is surely still going when the signal comes
-    proc = lcetaichi("run", str(scene), "--out", str(out), "--set", "stages.1.duration=20.0")
+    proc = lcetaichi("run", str(scene), "--out", str(out), "--set", "stages.1.duration=20.0",
+                     # a shell's background job inherits SIGINT ignored; a user's terminal does not
+                     preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 300
     while time.time() < deadline and not (out / "checkpoint.npz").exists():
         time.sleep(0.05)
