@@ -330,8 +330,11 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
     x = sim.engine.positions()
     arrays = recorder.arrays()
     d = measure.midspan_deflection(mesh, x)
-    # the light acts on the state the first (preparation) stage leaves
-    t_start = reports[0]["end_time_s"] if len(reports) > 1 else 0.0
+    # the light acts on the state the stages before the first lit one leave (t = 0 when the
+    # scene starts lit, as the flat-strip scenes do)
+    first_lit = next((k for k, st in enumerate(scene.stages) if st.lit or st.cis_fraction is not None),
+                     1 if len(scene.stages) > 1 else 0)
+    t_start = reports[first_lit - 1]["end_time_s"] if 0 < first_lit <= len(reports) else 0.0
     outcome = measure.snap_outcome(arrays["time"], arrays["mid_deflection"], mesh.thickness, t_start)
     energies = sim.engine.energies()
     volume = mesh.length * mesh.thickness
