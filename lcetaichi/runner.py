@@ -175,9 +175,12 @@ class Recorder:
         self.every = 1
         self.count = 0
 
-    def sample(self, stage: int, energies: dict, force_snapshot: bool = False) -> None:
+    def sample(self, stage: int, energies: dict, force_snapshot: bool = False,
+               x: np.ndarray | None = None) -> None:
+        """x: the current positions, when the caller has them already."""
         sim, tr = self.sim, self.traj
-        x = sim.engine.positions()
+        if x is None:
+            x = sim.engine.positions()
         m = sim.mesh.midspan_node
         tr.time.append(sim.time)
         tr.mid_x.append(x[m, 0])
@@ -299,8 +302,8 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
                 recorder.snapshot(k)
                 raise RunError(diagnose(status, sim))
             energies = eng.energies()
-            recorder.sample(k, energies)
             x_now = eng.positions()
+            recorder.sample(k, energies, x=x_now)
             good = (x_now, eng.node_v.to_numpy(), eng.node_cis.to_numpy(), sim.time_mech)
             if on_chunk is not None:
                 on_chunk(sim, recorder)
