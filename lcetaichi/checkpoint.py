@@ -34,6 +34,9 @@ def save(out_dir: Path, sim, recorder, stage: int, t0: float, reports: list, dri
         "chunks": np.array(sim.chunks), "dt_scale": np.array(sim.dt_scale), "spacing_at_measure": np.array(sim.spacing_at_measure),
         "dt": np.array(sim.dt), "record_steps": np.array(sim.record_steps), "stage_index": np.array(stage), "stage_t0": np.array(t0),
         "recorder_every": np.array(recorder.every), "recorder_count": np.array(recorder.count),
+        # the Lanczos start of the next time-step measurement (the same dt after a resume)
+        "top_mode": np.asarray(getattr(eng, "top_mode", None) if getattr(eng, "top_mode", None) is not None
+                               else np.zeros(0)),
     }
     for name in _TRAJ_LISTS:
         arrays["traj_" + name] = np.array(getattr(tr, name))
@@ -77,6 +80,8 @@ def restore(sim, recorder, state: dict) -> None:
     sim.dt = float(state["dt"])
     sim.stability = state["meta"]["stability"]
     sim.record_steps = int(state["record_steps"])
+    if "top_mode" in state and state["top_mode"].size:
+        eng.top_mode = state["top_mode"].copy()
     recorder.every = int(state["recorder_every"])
     recorder.count = int(state["recorder_count"])
     for name in _TRAJ_LISTS:

@@ -30,6 +30,10 @@ STATUS_OK = 0
 STATUS_INVERTED = 1  # an element's J <= 0 at a quadrature point
 STATUS_LOCKUP = 2  # Gent limit reached: I1bar - 3 >= Jm
 STATUS_NONFINITE = 4  # a NaN or inf in positions or velocities
+# What Engine.report holds after a chunk (SI, per unit depth): the energies, the largest force
+# on a free node, the mid-span node, the shortest grid-neighbour spacing, and the status flags.
+REPORT_KEYS = ("elastic", "nematic", "kinetic", "dissipated", "max_free_force", "mid_x",
+               "mid_y", "min_spacing", "status")
 
 # Boundary of a Q9 element, counter-clockwise, as (start, mid-side, end) local nodes (a = p + 3 q).
 Q9_EDGES = ((0, 1, 2), (2, 5, 8), (8, 7, 6), (6, 3, 0))
@@ -148,6 +152,17 @@ class Engine:
         self.energy_kinetic = ti.field(real, shape=())
         self.energy_dissipated = ti.field(real, shape=())
         self.elem_area = ti.field(real, shape=())  # reference element area [m^2] (uniform mesh)
+        # End-of-chunk report (REPORT_KEYS), filled by the launch that ran the chunk, so the
+        # runner reads one small array per chunk instead of launching a kernel per quantity.
+        self.report = ti.field(real, shape=len(REPORT_KEYS))
+        # The state at the start of the last chunk: a blow-up restores it without a host copy.
+        self.good_x = ti.Vector.field(2, real, shape=N)
+        self.good_v = ti.Vector.field(2, real, shape=N)
+        self.good_cis = ti.field(real, shape=N)
+        pairs = mesh.neighbour_pairs()
+        self.pair_count = len(pairs)
+        self.spacing_pairs = ti.field(ti.i32, shape=(max(1, len(pairs)), 2))
+        self.midspan = int(mesh.midspan_node)
 
         self.node_X.from_numpy(mesh.node_X.astype(np.float64))
         self.node_x.from_numpy(mesh.node_X.astype(np.float64))
@@ -155,6 +170,8 @@ class Engine:
         self.node_f.fill(0.0)
         self.node_cis.fill(0.0)
         self.elem_nodes.from_numpy(mesh.elem_nodes.astype(np.int32))
+        if len(pairs):
+            self.spacing_pairs.from_numpy(pairs.astype(np.int32))
         self.qp_shape.from_numpy(mesh.qp_shape)
         self.qp_grad.from_numpy(np.transpose(mesh.qp_grad, (0, 2, 1)).copy())
         self.qp_weight.from_numpy(mesh.qp_weight)
@@ -319,18 +336,42 @@ class Engine:
         return w_el, w_nem, w_visc
 
     # ---- kernels ---------------------------------------------------------------------
-    @ti.kernel
-    def compute_forces(self):
-        """Fill node_f with -dU/dx and the elastic/nematic energies (no dissipation)."""
+    @ti.func
+    def force_pass(self):
         for i in range(self.node_count):
             self.node_f[i] = ti.Vector([0.0, 0.0])
         self.energy_elastic[None] = 0.0
         self.energy_nematic[None] = 0.0
-        ti.loop_config(serialize=self.deterministic)
         for e in range(self.elem_count):
             w_el, w_nem, w_visc = self.element_forces(e, not self.deterministic)
             self.energy_elastic[None] += w_el
             self.energy_nematic[None] += w_nem
+
+    @ti.kernel
+    def compute_forces(self):
+        """Fill node_f with -dU/dx and the elastic/nematic energies (no dissipation)."""
+        if ti.static(self.deterministic):
+            # one serial block: a fixed sum order, and no task dispatch per loop (each
+            # top-level loop or statement is a task costing tens of microseconds)
+            ti.loop_config(serialize=True)
+            for _ in range(1):
+                self.force_pass()
+        else:
+            self.force_pass()
+
+    @ti.kernel
+    def finish_chunk(self):
+        """Forces and energies at the current state (what advance left, recomputed in the same
+        order), then the report."""
+        if ti.static(self.deterministic):
+            ti.loop_config(serialize=True)
+            for _ in range(1):
+                self.force_pass()
+        else:
+            self.force_pass()
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            self.fill_report()
 
     @ti.kernel
     def compute_kinetic(self):
@@ -354,22 +395,75 @@ class Engine:
         self.node_v[i] = v * decay
         return 0.5 * self.node_mass[i] * v.norm_sqr() * (1.0 - decay * decay)
 
+    @ti.func
+    def save_good(self):
+        for i in range(self.node_count):
+            self.good_x[i] = self.node_x[i]
+            self.good_v[i] = self.node_v[i]
+            self.good_cis[i] = self.node_cis[i]
+
+    @ti.func
+    def fill_report(self):
+        """Kinetic energy, the finite check, the largest free-node force, the mid-span node and
+        the shortest spacing into `report` (after force_pass: the energies are current)."""
+        kinetic = 0.0
+        fmax = 0.0
+        for i in range(self.node_count):
+            v = self.node_v[i]
+            kinetic += 0.5 * self.node_mass[i] * v.norm_sqr()
+            s = self.node_x[i].sum() + v.sum()
+            if not (ti.abs(s) <= 1e30):  # also true for NaN; `s == s` folds away under fast math
+                self.status[None] |= STATUS_NONFINITE
+            if self.node_inv_mass[i] > 0.0:
+                fmax = ti.max(fmax, self.node_f[i].norm())
+        smin = 1e30
+        for k in range(self.pair_count):
+            d = self.node_x[self.spacing_pairs[k, 1]] - self.node_x[self.spacing_pairs[k, 0]]
+            smin = ti.min(smin, d.norm())
+        self.energy_kinetic[None] = kinetic
+        self.report[0] = self.energy_elastic[None]
+        self.report[1] = self.energy_nematic[None]
+        self.report[2] = kinetic
+        self.report[3] = self.energy_dissipated[None]
+        self.report[4] = fmax
+        self.report[5] = self.node_x[self.midspan][0]
+        self.report[6] = self.node_x[self.midspan][1]
+        self.report[7] = smin
+        self.report[8] = ti.cast(self.status[None], self.real)
+        self.status[None] = 0
+
     @ti.kernel
     def advance_serial(self, nsteps: ti.i32, dt: float):
-        """nsteps leapfrog steps in one launch, loops serialised (fastest on one CPU core)."""
-        decay = ti.exp(-self.mass_damping[None] * dt)
-        dissipated = 0.0
+        """nsteps leapfrog steps in one launch, loops serialised (fastest on one CPU core).
+        No energies: summing them costs 30 % of a step (chunk_report computes them once)."""
         ti.loop_config(serialize=True)
-        for step in range(nsteps):
-            for i in range(self.node_count):
-                self.kick_drift(i, dt)
-            for e in range(self.elem_count):
-                w_el, w_nem, w_visc = self.element_forces(e, False)
-                if ti.static(self.viscous):
-                    dissipated += dt * w_visc
-            for i in range(self.node_count):
-                dissipated += self.kick_damp(i, dt, decay)
-        self.energy_dissipated[None] += dissipated
+        for _ in range(1):  # one serial block (one task)
+            decay = ti.exp(-self.mass_damping[None] * dt)
+            dissipated = 0.0
+            for step in range(nsteps):
+                for i in range(self.node_count):
+                    self.kick_drift(i, dt)
+                for e in range(self.elem_count):
+                    w_el, w_nem, w_visc = self.element_forces(e, False)
+                    if ti.static(self.viscous):
+                        dissipated += dt * w_visc
+                for i in range(self.node_count):
+                    dissipated += self.kick_damp(i, dt, decay)
+            self.energy_dissipated[None] += dissipated
+
+    @ti.kernel
+    def mark_good(self):
+        """Keep the current state (good_*): `rewind` returns to it after a blow-up."""
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            self.save_good()
+
+    @ti.kernel
+    def restore_good(self):
+        for i in range(self.node_count):
+            self.node_x[i] = self.good_x[i]
+            self.node_v[i] = self.good_v[i]
+            self.node_cis[i] = self.good_cis[i]
 
     @ti.kernel
     def step_parallel(self, dt: float):
@@ -392,7 +486,7 @@ class Engine:
     def check_finite(self):
         for i in self.node_x:
             s = self.node_x[i].sum() + self.node_v[i].sum()
-            if not (s == s) or ti.abs(s) > 1e30:
+            if not (ti.abs(s) <= 1e30):  # also true for NaN; `s == s` folds away under fast math
                 ti.atomic_or(self.status[None], STATUS_NONFINITE)
 
     # ---- Python-side driver helpers ----------------------------------------------------
@@ -407,6 +501,21 @@ class Engine:
         else:
             for _ in range(int(nsteps)):
                 self.step_parallel(dtv)
+
+    def chunk_report(self) -> dict:
+        """The state after an advance (REPORT_KEYS; status as an int), in one kernel and one
+        device read.  Clears the status flags."""
+        self.finish_chunk()
+        # scalar reads: ~6 us each, against ~200 us for to_numpy (an ndarray argument) here
+        out = {k: float(self.report[i]) for i, k in enumerate(REPORT_KEYS)}
+        out["status"] = int(round(out["status"]))
+        return out
+
+    def rewind(self) -> None:
+        """Back to the state of the last mark_good (after a blow-up)."""
+        self.restore_good()
+        self.status[None] = 0
+        self.compute_forces()
 
     def energies(self) -> dict:
         """Elastic (Gent + bulk), nematic, kinetic and dissipated energy per unit depth [J/m].

@@ -126,6 +126,11 @@ class LightModel:
         self.residual = ti.field(real, shape=())
         self.cis_max = ti.field(real, shape=())
         self.mixed_rays = ti.field(ti.i32, shape=())
+        # the serial CPU pass (beer_serial): its outcome flag, sizes and column origin
+        self.serial = backend.current_arch() == "cpu"
+        self.pass_flag = ti.field(ti.i32, shape=())
+        self.pass_need = ti.field(ti.i32, shape=2)
+        self.pass_x0 = ti.field(real, shape=())
         # bins: sized for three times the strip's length and twice the flat strip's fill;
         # grown (new fields, passed to the kernels as arguments) if a configuration needs more
         self._alloc_columns(int(math.ceil(3.0 * max(mesh.length, mesh.thickness) / self.column_width)) + 8)
@@ -321,31 +326,102 @@ class LightModel:
         return ti.min(ncols - 1, ti.max(0, ti.cast(ti.floor((xv - x0) / w), ti.i32)))
 
     # ---- Beer pass: given n_t at the nodes ---------------------------------------------
+    @ti.func
+    def node_beer(self, n, x: ti.template(), cis: ti.template(), col_start: ti.template(),
+                  col_count: ti.template(), bin_tri: ti.template(), x0, w, ncols, I0, inv_d):
+        p = x[n]
+        k = self.node_column(p[0], x0, w, ncols)
+        tau_r = 0.0
+        tau_l = 0.0
+        for s in range(col_start[k], col_start[k] + col_count[k]):
+            t = bin_tri[s]
+            i0, i1, i2 = self.tri_nodes[t, 0], self.tri_nodes[t, 1], self.tri_nodes[t, 2]
+            nt = ti.Vector([1.0 - cis[i0], 1.0 - cis[i1], 1.0 - cis[i2]])
+            for side in ti.static(range(2)):
+                c, y, W = self.ray_hits(x[i0], x[i1], x[i2], p[0], side)
+                if c == 2:
+                    length, vlo, vtop, ylo = self.segment_below(y, W @ nt, p[1])
+                    if ti.static(side == 1):
+                        tau_r += 0.5 * length * (vlo + vtop)
+                    else:
+                        tau_l += 0.5 * length * (vlo + vtop)
+        self.node_intensity[n] = I0 * self.lit_at(p[0]) * ti.exp(-ti.max(tau_r, tau_l) * inv_d)
+
     @ti.kernel
     def compute_intensity_beer(self, x: ti.template(), cis: ti.template(), col_start: ti.template(),
                     col_count: ti.template(), bin_tri: ti.template(), x0: float, w: float,
                     ncols: ti.i32, I0: float, inv_d: float):
         for n in range(self.node_count):
-            p = x[n]
-            k = self.node_column(p[0], x0, w, ncols)
-            tau_r = 0.0
-            tau_l = 0.0
-            for s in range(col_start[k], col_start[k] + col_count[k]):
-                t = bin_tri[s]
-                i0, i1, i2 = self.tri_nodes[t, 0], self.tri_nodes[t, 1], self.tri_nodes[t, 2]
-                nt = ti.Vector([1.0 - cis[i0], 1.0 - cis[i1], 1.0 - cis[i2]])
-                for side in ti.static(range(2)):
-                    c, y, W = self.ray_hits(x[i0], x[i1], x[i2], p[0], side)
-                    if c == 2:
-                        length, vlo, vtop, ylo = self.segment_below(y, W @ nt, p[1])
-                        if ti.static(side == 1):
-                            tau_r += 0.5 * length * (vlo + vtop)
-                        else:
-                            tau_l += 0.5 * length * (vlo + vtop)
-            self.node_intensity[n] = I0 * self.lit_at(p[0]) * ti.exp(-ti.max(tau_r, tau_l) * inv_d)
+            self.node_beer(n, x, cis, col_start, col_count, bin_tri, x0, w, ncols, I0, inv_d)
+
+    @ti.kernel
+    def beer_serial(self, x: ti.template(), cis: ti.template(), col_count: ti.template(),
+                    col_start: ti.template(), col_cursor: ti.template(), bin_tri: ti.template(),
+                    w: float, I0: float, inv_d: float, col_cap: ti.i32, bin_cap: ti.i32):
+        """The whole Beer pass (extent, binning, rays) as one serial task, for a CPU: the
+        multi-kernel path pays a launch and a task dispatch per loop, which at draft meshes
+        costs more than the pass.  Triangles enter their bins in index order, so the sums run
+        in the same order as the sorted bins of `bin`.  pass_flag: 0 done, 1 columns or 2 bins
+        over capacity (sizes in pass_need), 3 positions not finite."""
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            self.pass_flag[None] = 0
+            lo = FAR
+            hi = -FAR
+            for i in range(self.node_count):
+                lo = ti.min(lo, x[i][0])
+                hi = ti.max(hi, x[i][0])
+            if not (ti.abs(lo) < FAR and ti.abs(hi) < FAR):  # NaN-safe under fast math
+                self.pass_flag[None] = 3
+            else:
+                x0 = lo - 0.5 * w
+                ncols = ti.cast(ti.floor((hi - x0) / w), ti.i32) + 2
+                self.pass_x0[None] = x0
+                self.pass_need[0] = ncols
+                if ncols > col_cap:
+                    self.pass_flag[None] = 1
+                else:
+                    for k in range(ncols):
+                        col_count[k] = 0
+                    for t in range(self.tri_count):
+                        k0, k1 = self.tri_column_range(x, t, x0, w, ncols)
+                        for k in range(k0, k1 + 1):
+                            col_count[k] += 1
+                    total = 0
+                    for k in range(ncols):
+                        col_start[k] = total
+                        col_cursor[k] = total
+                        total += col_count[k]
+                    self.pass_need[1] = total
+                    if total > bin_cap:
+                        self.pass_flag[None] = 2
+                    else:
+                        for t in range(self.tri_count):
+                            k0, k1 = self.tri_column_range(x, t, x0, w, ncols)
+                            for k in range(k0, k1 + 1):
+                                bin_tri[col_cursor[k]] = t
+                                col_cursor[k] += 1
+                        for n in range(self.node_count):
+                            self.node_beer(n, x, cis, col_start, col_count, bin_tri, x0, w, ncols,
+                                           I0, inv_d)
 
     def compute_beer(self, x, cis, intensity: float, depth: float) -> None:
         """node_intensity from configuration x (vec2 field) and cis fraction field cis."""
+        if self.serial:
+            for _ in range(4):
+                self.beer_serial(x, cis, self.col_count, self.col_start, self.col_cursor, self.bin_tri,
+                                 self.column_width, float(intensity), 1.0 / float(depth),
+                                 self.col_capacity, self.bin_capacity)
+                flag = int(self.pass_flag[None])
+                if flag == 0:
+                    return
+                if flag == 3:
+                    raise RunError("light: node positions are not finite")
+                if flag == 1:
+                    self._alloc_columns(int(1.5 * int(self.pass_need[0])) + 8)
+                else:
+                    self._alloc_bins(int(1.5 * int(self.pass_need[1])) + 64)
+            raise RunError("light: could not size the column bins")  # unreachable in practice
         self.bin(x)
         self.compute_intensity_beer(x, cis, self.col_start, self.col_count, self.bin_tri, self.x0,
                          self.column_width, self.ncols, float(intensity), 1.0 / float(depth))
@@ -484,12 +560,11 @@ class LightModel:
                            1.0 / float(depth), float(saturation))
 
     # ---- isomerization ---------------------------------------------------------------
-    @ti.kernel
-    def step_isomerization(self, cis: ti.template(), dt: float, to_steady: ti.i32, tau: float,
-                         inv_Is: float):
+    @ti.func
+    def isomerization_body(self, cis: ti.template(), dt, to_steady, tau, inv_Is):
         self.residual[None] = 0.0
         self.cis_max[None] = 0.0
-        for n in cis:
+        for n in range(self.node_count):
             nt = 1.0 - cis[n]
             u = self.node_intensity[n] * inv_Is * self.node_active[n]  # Gamma I tau
             n_inf = 1.0 / (1.0 + u)
@@ -501,6 +576,16 @@ class LightModel:
             # |dn_t/dt| tau, the steadiness measure
             ti.atomic_max(self.residual[None], ti.abs((1.0 - nn) - u * nn))
             ti.atomic_max(self.cis_max[None], 1.0 - nn)
+
+    @ti.kernel
+    def step_isomerization(self, cis: ti.template(), dt: float, to_steady: ti.i32, tau: float,
+                         inv_Is: float):
+        if ti.static(self.serial):  # one task on a CPU (see beer_serial)
+            ti.loop_config(serialize=True)
+            for _ in range(1):
+                self.isomerization_body(cis, dt, to_steady, tau, inv_Is)
+        else:
+            self.isomerization_body(cis, dt, to_steady, tau, inv_Is)
 
     def isomerize(self, cis, dt: float | None, tau: float, saturation: float) -> None:
         """Advance the cis field by dt physical seconds at the current node_intensity
@@ -678,10 +763,10 @@ def relax_mechanics(sim, cap: float | None = None, cis_from=None, cis_to=None,
         sim.steps += n
         steps += n
         t += n * sim.dt
-        status = eng.take_status()
-        if status:
-            raise RunError(diagnose(status, sim))
-        if not ramping and sim.mechanically_steady(eng.energies()["kinetic"]):
+        rep = eng.chunk_report()
+        if rep["status"]:
+            raise RunError(diagnose(rep["status"], sim))
+        if not ramping and sim.mechanically_steady(rep["kinetic"], rep["max_free_force"] / sim.stress_scale):
             return steps, True
     return steps, False
 

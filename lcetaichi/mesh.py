@@ -101,6 +101,15 @@ class StripMesh:
     def bottom_face(self) -> np.ndarray:
         return self.row(0)
 
+    def neighbour_pairs(self) -> np.ndarray:
+        """(P, 2) node pairs that are grid neighbours (along and across): the shortest of their
+        distances sets the fastest mode, so the runner watches it."""
+        gx, gy = self.grid_shape
+        idx = np.arange(gx * gy).reshape(gy, gx)
+        along = np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], axis=1)
+        across = np.stack([idx[:-1, :].ravel(), idx[1:, :].ravel()], axis=1)
+        return np.concatenate([along, across])
+
     @property
     def midspan_node(self) -> int:
         """The mid-surface node at mid-span (nx is even, so it is a node)."""

@@ -27,13 +27,12 @@ from .mesh import build_strip_mesh
 from .shapes import buckled_positions
 from .stability import stable_time_step
 
-# Records (trajectory samples, steady checks) every this many radians of the first mode.
-RECORD_RADIANS = 0.05
 # Window around a snap's crossing for the energy it releases (radians of the first mode).
 SNAP_WINDOW_RADIANS = 20.0
-# The stability limit is measured again every this many chunks (it moves as the strip deforms),
-# and whenever the shortest node spacing has shrunk by RESTEP_SHRINK since the last measurement.
-RESTEP_CHUNKS = 100
+# The stability limit is measured again every this many radians of the first mode (it moves as
+# the strip deforms), and whenever the shortest node spacing has shrunk by RESTEP_SHRINK since
+# the last measurement.
+RESTEP_RADIANS = 25.0
 RESTEP_SHRINK = 0.03
 # Chunks are at least this many steps (short strips' record interval is a handful of steps,
 # and per-chunk work would dominate).
@@ -100,7 +99,10 @@ class Simulation:
         (a fully isomerized strip is 25 % shorter, so its elements are too)."""
         self.stability = stable_time_step(self.engine)
         self.dt = self.scene.mesh.dt_factor * self.dt_scale * self.stability["dt_limit"]
-        self.record_steps = max(MIN_RECORD_STEPS, int(round(RECORD_RADIANS / self.omega1 / self.dt)))
+        # a chunk: one light pass, one trajectory sample, one steady check
+        radians = self.scene.light.pass_interval_rad
+        self.record_steps = max(MIN_RECORD_STEPS, int(round(radians / self.omega1 / self.dt)))
+        self.restep_chunks = max(1, int(round(RESTEP_RADIANS / radians)))
         self.spacing_at_measure = self.min_spacing(self.engine.positions())
 
     def min_spacing(self, x: np.ndarray) -> float:
@@ -133,6 +135,16 @@ class Simulation:
         self.engine.compute_forces()
 
     # ---- observables ------------------------------------------------------------------
+    def measure_report(self) -> dict:
+        """A chunk report of the current state without stepping (energies recomputed)."""
+        eng = self.engine
+        energies = eng.energies()
+        x = eng.positions()
+        m = self.mesh.midspan_node
+        return {**energies, "max_free_force": self.residual() * self.stress_scale,
+                "mid_x": float(x[m, 0]), "mid_y": float(x[m, 1]),
+                "min_spacing": self.min_spacing(x), "status": 0}
+
     def residual(self) -> float:
         """Largest force on a free node over mu * node spacing (a dimensionless stress imbalance)."""
         f = self.engine.node_f.to_numpy()
@@ -143,9 +155,11 @@ class Simulation:
         """Kinetic energy over mu times the strip's area (per unit depth)."""
         return kinetic / (self.scene.material.shear_modulus * self.mesh.length * self.mesh.thickness)
 
-    def mechanically_steady(self, kinetic: float) -> bool:
+    def mechanically_steady(self, kinetic: float, residual: float | None = None) -> bool:
         tol = self.scene.dynamics.steady_tolerance
-        return self.residual() < tol and self.kinetic_ratio(kinetic) < tol * tol
+        if residual is None:
+            residual = self.residual()
+        return residual < tol and self.kinetic_ratio(kinetic) < tol * tol
 
 
 def diagnose(status: int, sim: Simulation) -> str:
@@ -175,22 +189,21 @@ class Recorder:
         self.every = 1
         self.count = 0
 
-    def sample(self, stage: int, energies: dict, force_snapshot: bool = False,
-               x: np.ndarray | None = None) -> None:
-        """x: the current positions, when the caller has them already."""
+    def sample(self, stage: int, report: dict | None = None, force_snapshot: bool = False) -> None:
+        """report: the engine's chunk report (Engine.chunk_report) at the current state; None
+        measures it here."""
         sim, tr = self.sim, self.traj
-        if x is None:
-            x = sim.engine.positions()
-        m = sim.mesh.midspan_node
+        if report is None:
+            report = sim.measure_report()
         tr.time.append(sim.time)
-        tr.mid_x.append(x[m, 0])
-        tr.mid_y.append(x[m, 1])
+        tr.mid_x.append(report["mid_x"])
+        tr.mid_y.append(report["mid_y"])
         tr.stage.append(stage)
         for key in ("elastic", "nematic", "kinetic", "dissipated"):
-            getattr(tr, key).append(energies[key])
-        tr.residual.append(sim.residual())
+            getattr(tr, key).append(report[key])
+        tr.residual.append(report["max_free_force"] / sim.stress_scale)
         if force_snapshot or self.count % self.every == 0:
-            self.snapshot(stage, x)
+            self.snapshot(stage)
         self.count += 1
 
     def snapshot(self, stage: int, x: np.ndarray | None = None) -> None:
@@ -256,7 +269,7 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
     every = scene.output.checkpoint_steps
     if resume is None:
         first, reports = 0, []
-        recorder.sample(0, eng.energies(), force_snapshot=True)
+        recorder.sample(0, force_snapshot=True)
     else:
         first, reports = int(resume["stage_index"]), list(resume["meta"]["reports"])
     next_checkpoint = (sim.steps // every + 1) * every if every else None
@@ -270,24 +283,24 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
             t0 = float(resume["stage_t0"])
         elif k > 0:
             sim.update_time_step()
-        good = (eng.positions(), eng.node_v.to_numpy(), eng.node_cis.to_numpy(), sim.time_mech)
         cap = (scene.dynamics.max_steady * sim.mech_per_second if scene.dynamics.max_steady
                else driver.default_cap(DEFAULT_STEADY_RADIANS / sim.omega1))
         end = t0 + stage.duration * sim.mech_per_second if stage.duration is not None else t0 + cap
         reached = False
         while sim.time_mech < end - 0.5 * sim.dt:
             n = min(sim.record_steps, max(1, int(round((end - sim.time_mech) / sim.dt))))
+            eng.mark_good()  # before the light pass, so a retry redoes it from the same cis
+            t_good = sim.time_mech
             driver.before_chunk(sim.time_mech - t0, n * sim.dt)
             eng.advance(n, sim.dt)
             sim.time_mech += n * sim.dt
             sim.steps += n
             sim.chunks += 1
-            status = eng.take_status()
+            rep = eng.chunk_report()
+            status = rep["status"]
             if status:
-                x, v, c, t = good
-                eng.set_positions(x, v)
-                eng.set_cis(c)
-                sim.time_mech = t
+                eng.rewind()
+                sim.time_mech = t_good
                 if scene.mesh.dt_factor <= 1.0 and sim.dt_scale > 0.2:
                     # at or below the measured limit a blow-up means the state stiffened within
                     # the chunk: retry it from the last good state with half the step
@@ -301,17 +314,15 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
                     continue
                 recorder.snapshot(k)
                 raise RunError(diagnose(status, sim))
-            energies = eng.energies()
-            x_now = eng.positions()
-            recorder.sample(k, energies, x=x_now)
-            good = (x_now, eng.node_v.to_numpy(), eng.node_cis.to_numpy(), sim.time_mech)
+            recorder.sample(k, rep)
             if on_chunk is not None:
                 on_chunk(sim, recorder)
-            if stage.duration is None and sim.mechanically_steady(energies["kinetic"]) and driver.steady():
+            if (stage.duration is None and driver.steady()
+                    and sim.mechanically_steady(rep["kinetic"], rep["max_free_force"] / sim.stress_scale)):
                 reached = True
                 break
-            if (sim.chunks % RESTEP_CHUNKS == 0
-                    or sim.min_spacing(x_now) < (1.0 - RESTEP_SHRINK) * sim.spacing_at_measure):
+            if (sim.chunks % sim.restep_chunks == 0
+                    or rep["min_spacing"] < (1.0 - RESTEP_SHRINK) * sim.spacing_at_measure):
                 sim.update_time_step()
             if checkpoint_dir is not None and next_checkpoint is not None and sim.steps >= next_checkpoint:
                 checkpoint.save(checkpoint_dir, sim, recorder, k, t0, reports, driver)

@@ -103,6 +103,7 @@ class Light:
     cis_lifetime: float  # physical cis lifetime tau, s
     column_width: float | None  # attenuation column width, m; None = engine default
     mask_offset: float  # default lab-mask centre sits this far right of mid-span, m
+    pass_interval_rad: float  # light pass (and trajectory sample) every this many rad of mode 1
 
 
 @dataclass(frozen=True)
@@ -562,6 +563,9 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         # perfectly symmetric strip under a perfectly centred mask stalls at the symmetric
         # saddle.  Applies to aperture/screen stages without center_um.
         Key("mask_offset_um", "mask_offset", _Number(ge=-1e4, le=1e4, **UM), 2.0),
+        # How often the light pass (attenuation through the deformed strip, isomerization) runs,
+        # in radians of the first bending mode; trajectory samples and steady checks share it.
+        Key("pass_interval_rad", "pass_interval_rad", _Number(ge=0.001, le=10), 0.05),
     ),
     "output": (
         Key("snapshots", "snapshots", _Number(ge=2, le=10000, integer=True), 40),

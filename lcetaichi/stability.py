@@ -40,14 +40,20 @@ def max_frequency(engine: Engine, relative_step: float = 1e-6) -> float:
 
     n = 2 * engine.node_count
     op = LinearOperator((n, n), matvec=matvec, dtype=np.float64)
-    rng = np.random.default_rng(0)
-    v_start = rng.standard_normal(n) * np.repeat(free, 2)
+    # Start from the last measurement's top mode when there is one (it moves little between
+    # measurements, so Lanczos converges in a fraction of the products), else a fixed random
+    # vector (reproducible runs).
+    previous = getattr(engine, "top_mode", None)
+    if previous is not None and previous.shape == (n,) and np.any(previous):
+        v_start = previous
+    else:
+        v_start = np.random.default_rng(0).standard_normal(n) * np.repeat(free, 2)
     try:
-        lam = eigsh(op, k=1, which="LA", tol=1e-4, v0=v_start, maxiter=400, ncv=24,
-                    return_eigenvectors=False)[0]
+        lam, vec = eigsh(op, k=1, which="LA", tol=1e-4, v0=v_start, maxiter=400, ncv=24)
     finally:
         engine.set_positions(x0, v0)
-    return float(np.sqrt(max(lam, 0.0)))
+    engine.top_mode = vec[:, 0].copy()
+    return float(np.sqrt(max(lam[0], 0.0)))
 
 
 def stable_time_step(engine: Engine) -> dict:

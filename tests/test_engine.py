@@ -179,3 +179,46 @@ def test_damping_dissipates_monotonically(kind):
     # what is lost is what the damping recorded as dissipated (leapfrog's O(dt^2) aside)
     balance = (energies + np.array(dissipated) - e0) / e0
     assert np.abs(balance).max() < 2e-2
+
+
+def test_chunk_report_matches_the_host_side_measurements_and_rewind_restores():
+    """The one-launch chunk report (what the runner reads per chunk) equals the quantities
+    measured the slow way on the host; rewind returns to the mark_good state exactly."""
+    eng = perturbed_engine()
+    eng.set_cis(np.linspace(0.0, 0.5, eng.node_count))
+    eng.set_prescribed(eng.mesh.left_face)
+    eng.mass_damping[None] = 100.0
+    dt = 0.5 * stable_time_step(eng)["dt_limit"]
+    eng.compute_forces()
+    eng.mark_good()
+    x0, v0, c0 = eng.positions(), eng.node_v.to_numpy(), eng.node_cis.to_numpy()
+    eng.advance(37, dt)
+    rep = eng.chunk_report()
+    x, f = eng.positions(), eng.node_f.to_numpy()
+    e = eng.energies()
+    for key in ("elastic", "nematic", "kinetic", "dissipated"):
+        assert rep[key] == pytest.approx(e[key], rel=1e-12, abs=1e-30), key
+    free = np.ones(eng.node_count, bool)
+    free[eng.mesh.left_face] = False
+    assert rep["max_free_force"] == pytest.approx(np.hypot(*f[free].T).max(), rel=1e-12)
+    m = eng.mesh.midspan_node
+    assert (rep["mid_x"], rep["mid_y"]) == (x[m, 0], x[m, 1])
+    gx, gy = eng.mesh.grid_shape
+    g = x.reshape(gy, gx, 2)
+    spacing = min(np.hypot(*np.diff(g, axis=1).reshape(-1, 2).T).min(),
+                  np.hypot(*np.diff(g, axis=0).reshape(-1, 2).T).min())
+    assert rep["min_spacing"] == pytest.approx(spacing, rel=1e-12)
+    assert rep["status"] == 0
+    eng.set_cis(0.9)
+    eng.rewind()
+    assert np.array_equal(eng.positions(), x0) and np.array_equal(eng.node_v.to_numpy(), v0)
+    assert np.array_equal(eng.node_cis.to_numpy(), c0)
+
+
+def test_chunk_report_flags_non_finite_state():
+    eng = small_engine()
+    x = eng.positions()
+    x[3, 0] = np.nan
+    eng.set_positions(x)
+    eng.advance(2, 1e-9)
+    assert eng.chunk_report()["status"] != 0

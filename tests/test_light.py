@@ -356,3 +356,24 @@ def test_bins_are_sorted_and_complete():
         a, b = lm.x0 + k * w, lm.x0 + (k + 1) * w
         expect = np.nonzero((hi >= a) & (lo < b))[0]
         assert np.array_equal(members, expect), k
+
+
+def test_serial_cpu_pass_equals_the_multi_kernel_pass_and_regrows_its_bins():
+    """beer_serial (the CPU's one-task pass) and bin + compute_intensity_beer (the GPU's path)
+    give the same intensities on a folded, overhanging strip, bit for bit (same sum order);
+    bins that are too small are regrown and the pass redone."""
+    lm = model(length=240 * UM)
+    x, _ = fold(lm.mesh)
+    cis = np.linspace(0.0, 0.7, lm.node_count)
+    assert lm.serial  # the tests pin the CPU backend
+    lm._alloc_bins(8)  # far too small: the serial pass must regrow them
+    lm._alloc_columns(4)
+    serial = lm.beer_at(x, cis, 400.0, 4.56 * UM)
+    assert lm.bin_capacity > 8 and lm.col_capacity > 4
+    lm.serial = False
+    try:
+        multi = lm.beer_at(x, cis, 400.0, 4.56 * UM)
+    finally:
+        lm.serial = True
+    assert np.any(serial > 0.0) and np.any(serial < 0.5 * 400.0)
+    assert np.array_equal(serial, multi)
