@@ -54,6 +54,17 @@ VARIANTS: dict[str, tuple[str, list[str]]] = {
     "mass100": ("mass scaling", ["mesh.rows=2", "dynamics.mass_scaling=100"]),
     "col2x": ("column width", ["mesh.rows=2", "light.column_width_um=15"]),
     "f32": ("float32", ["mesh.rows=2", "mesh.float_bits=32"]),
+    # combinations: the candidates for the presets
+    "fast2": ("combined", ["mesh.rows=2", "light.pass_interval_rad=0.2", "mesh.dt_factor=0.8", K10,
+                           "light.time_scale=150"]),
+    "fast2-R300": ("combined", ["mesh.rows=2", "light.pass_interval_rad=0.2", "mesh.dt_factor=0.8",
+                                K10]),
+    "fast2-K49": ("combined", ["mesh.rows=2", "light.pass_interval_rad=0.2", "mesh.dt_factor=0.8",
+                               "light.time_scale=150"]),
+    "fast3": ("combined", ["mesh.rows=3", "light.pass_interval_rad=0.2", "mesh.dt_factor=0.8", K10,
+                           "light.time_scale=150"]),
+    "fast4": ("combined", ["mesh.rows=4", "light.pass_interval_rad=0.2", "mesh.dt_factor=0.8", K10,
+                           "light.time_scale=150"]),
     "draft": ("preset", ["--preset", "draft"]),
     "standard": ("preset", ["--preset", "standard"]),
     "fine": ("preset", ["--preset", "fine"]),
@@ -172,9 +183,16 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default="runs/knobs")
     ap.add_argument("--force", action="store_true", help="redo variants already in the table")
     ap.add_argument("--report", action="store_true", help="only rebuild the table and plot")
+    ap.add_argument("--merge", action="append", default=[], metavar="DIR",
+                    help="first fold DIR/knobs.json (a study run in parallel) into --out's table")
     args = ap.parse_args(argv)
     out = Path(args.out)
     table = out / "knobs.json"
+    for other in args.merge:
+        rows = json.loads(table.read_text()) if table.exists() else []
+        for r in json.loads((Path(other) / "knobs.json").read_text()):
+            rows = [q for q in rows if not (q["label"] == r["label"] and q["problem"] == r["problem"])] + [r]
+        output.write_json(table, rows)
     if not args.report:
         labels = [x for x in args.only.split(",") if x] or list(VARIANTS)
         problems = [p for p in args.problems.split(",") if p]

@@ -16,10 +16,11 @@ Rates are element-steps per second (elements x steps / wall seconds), medians ov
 process CPU times are kept beside them in the JSON (on a loaded machine they are the steadier
 figure for one thread).
 
-Only the mechanical step is timed.  TODO(light): `lcetaichi.light.LightDriver.before_chunk`
-runs once per chunk of steps (one `LightModel.compute_beer` pass, `LightModel.isomerize`, one
-`Engine.compute_forces`); once the chunk length is settled, time that per chunk here and fold it
-into the per-step cost (chunk cost / steps per chunk).
+  chunk      the runner's whole chunk: the light pass (`LightModel.compute_beer` through the
+             deformed strip, 45 mW/cm^2 uniform), `LightModel.isomerize`, `Engine.compute_forces`,
+             `engine.advance(n, dt)` and `Engine.chunk_report`, with n the steps of one light-pass
+             interval (scene default `light.pass_interval_rad`); its rate counts the steps only,
+             so `light_overhead_pct` is what the light pass and the report add to a step.
 
 Nothing here imports Taichi at module level: the CLI imports this module at every start.
 """
@@ -177,7 +178,7 @@ def format_table(results: list[dict], machine: dict, repeats: int) -> str:
     variant = any(r.get("variant_elem_steps_per_s") for r in results)
     cols = [("rows", 4), ("elems", 6), ("float", 5), ("thr", 3), ("engine", 7), ("us/step", 8),
             ("cpu us", 7), ("par.", 6), ("us/step", 8), ("numpy", 6), ("us/step", 8), ("cpu us", 7),
-            ("ratio", 5), ("launch", 6), ("compile", 7)]
+            ("ratio", 5), ("launch", 6), ("+light", 7), ("w/light", 7), ("compile", 7)]
     if variant:
         cols += [("variant", 7), ("x wall", 6), ("x cpu", 5), ("x par", 5)]
     head = " ".join(f"{name:>{w}s}" for name, w in cols)
@@ -194,7 +195,9 @@ def format_table(results: list[dict], machine: dict, repeats: int) -> str:
                  _fmt(r["engine_parallel_us_per_step"], 8, ".0f"),
                  _fmt(r["reference_elem_steps_per_s"] / 1e6, 6, ".3f"),
                  _fmt(r["reference_us_per_step"], 8, ".0f"), _fmt(r["reference_cpu_us_per_step"], 7, ".0f"),
-                 f"{r['ratio']:5.1f}", f"{r['launch_overhead_pct']:5.0f}%", f"{r['first_step_s']:6.1f}s"]
+                 f"{r['ratio']:5.1f}", f"{r['launch_overhead_pct']:5.0f}%",
+                 f"{r['light_overhead_pct']:6.0f}%", _fmt(r["engine_with_light_elem_steps_per_s"] / 1e6, 7, ".3f"),
+                 f"{r['first_step_s']:6.1f}s"]
         if variant:
             cells += [_fmt((r.get("variant_elem_steps_per_s") or 0) / 1e6, 7, ".3f"),
                       _fmt(r.get("variant_speedup"), 6, ".2f"), _fmt(r.get("variant_cpu_speedup"), 5, ".2f"),
@@ -205,6 +208,8 @@ def format_table(results: list[dict], machine: dict, repeats: int) -> str:
         "(3 launches a step, threads >= 2 only);",
         "numpy = lcetaichi.reference; ratio = engine rate / numpy rate; cpu us = process CPU time "
         "per step; launch = advance(1) x n over advance(n);",
+        "+light = what the runner's light pass + isomerization + report add per light-pass interval; "
+        "w/light = the rate with them (the runner's real chunk);",
         "compile = build + first step (Taichi front end + JIT, offline cache on)"
         + ("; x wall / x cpu / x par = variant speedup (serial wall, serial CPU time, parallel path)"
            if variant else ""),
@@ -244,7 +249,7 @@ def _cmd_bench(args) -> int:
                          "mass_damping_ratio": 1.0, "repeats": args.repeats, "steps": args.steps,
                          "arch": args.arch, "variant": args.variant,
                          "rate": "elements x steps / wall seconds, median over repeats",
-                         "light": "not included (TODO: light pass per chunk)"},
+                         "light": "chunk path: light pass + isomerization + report per light-pass interval"},
             "results": results,
         }
         write_json(out / "bench.json", data)
@@ -396,14 +401,37 @@ def bench_rows(ti, rows: int, bits: int, threads, arch: str, steps, repeats: int
                           if var_parallel else 0)
     n_empty = 2000
 
+    # the runner's chunk: light pass + isomerization + forces + steps + report
+    from .engine import first_bending_frequency
+    from .light import LightModel
+    from .scene import SCHEMA
+    pass_rad = float(next(k.default for k in SCHEMA["light"] if k.attr == "pass_interval_rad"))
+    n_chunk = max(32, int(round(pass_rad / (first_bending_frequency(LENGTH, THICKNESS, mat) * dt))))
+    light = LightModel(mesh)
+    light.set_lab_intervals(None)
+
+    def chunk_run(n):
+        for _ in range(max(1, n // n_chunk)):
+            eng.mark_good()
+            light.compute_beer(eng.node_x, eng.node_cis, 450.0, 4.56e-6)
+            light.isomerize(eng.node_cis, 1e-4, 1.0, 164.0)
+            eng.compute_forces()
+            eng.advance(n_chunk, dt)
+            eng.chunk_report()
+
+    chunk_run(n_chunk)  # compile
+    n_chunks_timed = max(1, (steps or n_eng) // n_chunk)
+
     # Interleaved repeats: engine and reference see the same machine load.
     samples = {"engine": [], "parallel": [], "reference": [], "single": [], "variant": [],
-               "variant_parallel": [], "empty": []}
+               "variant_parallel": [], "empty": [], "chunk": []}
     for _ in range(repeats):
         w, c = timer(lambda: eng.advance(n_eng, dt))
         samples["engine"].append((w / n_eng, c / n_eng))
         w, c = timer(lambda: single_run(n_eng))
         samples["single"].append((w / n_eng, c / n_eng))
+        w, c = timer(lambda: chunk_run(n_chunks_timed * n_chunk))
+        samples["chunk"].append((w / (n_chunks_timed * n_chunk), c / (n_chunks_timed * n_chunk)))
         if parallel_distinct:
             w, c = timer(lambda: eng.advance(n_par, dt, serial=False))
             samples["parallel"].append((w / n_par, c / n_par))
@@ -453,6 +481,10 @@ def bench_rows(ti, rows: int, bits: int, threads, arch: str, steps, repeats: int
         "launch_overhead_cpu_pct": 100.0 * (_median(samples["single"], 1) - _median(samples["engine"], 1))
                                    / _median(samples["engine"], 1),
         "empty_kernel_launch_us": _median(samples["empty"], 0) * 1e6,
+        "chunk_steps": n_chunk,
+        "engine_with_light_elem_steps_per_s": E / _median(samples["chunk"], 0),
+        "engine_with_light_us_per_step": _median(samples["chunk"], 0) * 1e6,
+        "light_overhead_pct": 100.0 * (_median(samples["chunk"], 0) - t_eng) / t_eng,
         "first_step_s": first_step_s,
         "parallel_first_step_s": parallel_first_s,
         "samples_s_per_step": {k: [s[0] for s in v] for k, v in samples.items() if v},

@@ -67,6 +67,7 @@ def parameters(scene, incidence: str, tol: float) -> dict:
         "coupling": raw["material"]["coupling"],
         "shear_modulus_kPa": raw["material"]["shear_modulus_kPa"],
         "bulk_modulus_MPa": raw["material"]["bulk_modulus_MPa"],
+        "bulk_scaling": raw["dynamics"]["bulk_scaling"],
         "gent_Jm": raw["material"]["gent_Jm"],
         "saturation_intensity_mW_cm2": raw["light"]["saturation_intensity_mW_cm2"],
         "penetration_depth_um": raw["light"]["penetration_depth_um"],

@@ -70,7 +70,8 @@ class Simulation:
         self.mesh = build_strip_mesh(st.length, st.thickness, scene.mesh.rows,
                                      aspect=scene.mesh.aspect)
         self.material = MaterialParams(
-            shear_modulus=mat.shear_modulus, bulk_modulus=mat.bulk_modulus, gent_jm=mat.gent_jm,
+            shear_modulus=mat.shear_modulus, bulk_modulus=mat.bulk_modulus * scene.dynamics.bulk_scaling,
+            gent_jm=mat.gent_jm,
             coupling=mat.coupling, density=mat.density, viscosity=mat.viscosity,
             director_rad=np.deg2rad(st.director_deg))
         self.engine = Engine(self.mesh, self.material, mass_scaling=scene.dynamics.mass_scaling)
@@ -286,6 +287,7 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
         cap = (scene.dynamics.max_steady * sim.mech_per_second if scene.dynamics.max_steady
                else driver.default_cap(DEFAULT_STEADY_RADIANS / sim.omega1))
         end = t0 + stage.duration * sim.mech_per_second if stage.duration is not None else t0 + cap
+        wall_stage, steps_stage = time.perf_counter(), sim.steps
         reached = False
         while sim.time_mech < end - 0.5 * sim.dt:
             n = min(sim.record_steps, max(1, int(round((end - sim.time_mech) / sim.dt))))
@@ -334,6 +336,7 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
             "index": k, "end_time_s": sim.time, "steady": reached if stage.duration is None else None,
             "mid_deflection_um": d * 1e6, "state": measure.classify_state(d, sim.mesh.thickness),
             "residual": sim.residual(),
+            "wall_s": time.perf_counter() - wall_stage, "steps": sim.steps - steps_stage,
         })
     return reports
 

@@ -83,6 +83,7 @@ class Material:
 class Dynamics:
     mass_damping_ratio: float  # mass-proportional damping, fraction of critical for mode 1
     mass_scaling: float  # factor on the lumped masses
+    bulk_scaling: float  # factor on the bulk modulus (a speed knob: the bulk wave sets the step)
     steady_tolerance: float  # relative criterion that ends a "steady" stage
     max_steady: float | None  # cap on a "steady" stage, s; None = no cap
 
@@ -543,6 +544,9 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
     "dynamics": (
         Key("mass_damping_ratio", "mass_damping_ratio", _Number(ge=0, le=100), 1.0),
         Key("mass_scaling", "mass_scaling", _Number(gt=0, le=1e6), 1.0),
+        # K x bulk_scaling is what the engine uses: 0.2 (K ~ 10 mu) doubles the stable step
+        # (SPEC section 2); the draft and standard presets use it, measured in docs/performance.md.
+        Key("bulk_scaling", "bulk_scaling", _Number(gt=0, le=1), 1.0),
         Key("steady_tolerance", "steady_tolerance", _Number(gt=0, lt=1), 1e-6),
         Key("max_steady_s", "max_steady", _Number(gt=0, **SECONDS)),
     ),
@@ -598,10 +602,16 @@ TOP_KEYS: tuple[Key, ...] = (Key("name", "name", _Name()),)
 _SECTION_TYPES = {"strip": Strip, "material": Material, "dynamics": Dynamics, "mesh": Mesh,
                   "light": Light, "output": Output}
 
+# Chosen from the speed-accuracy table (docs/performance.md, benchmarks/speed_accuracy.py): the
+# headline scene keeps its outcome at each, draft in ~30 s and standard in under 2 min on 2 cores;
+# fine is the table's reference (every knob at its accurate default, rows 4).
+_FAST = ["light.pass_interval_rad=0.2", "mesh.dt_factor=0.8", "dynamics.bulk_scaling=0.2",
+         "light.time_scale=150"]
 PRESETS: dict[str, list[str]] = {
-    "draft": ["mesh.rows=2"],
-    "standard": ["mesh.rows=4"],
-    "fine": ["mesh.rows=8"],
+    "draft": ["mesh.rows=2"] + _FAST,
+    "standard": ["mesh.rows=3"] + _FAST,
+    "fine": ["mesh.rows=4", "light.pass_interval_rad=0.05", "mesh.dt_factor=0.5",
+             "dynamics.bulk_scaling=1", "light.time_scale=300"],
 }
 
 

@@ -76,3 +76,19 @@ def test_arch_gpu_without_a_gpu_is_a_clean_error(tmp_path):
                            str(ROOT / "scenes" / "free-uniform-cis.toml"), "--arch", "gpu",
                            "--out", str(tmp_path / "gpu")], capture_output=True, text=True)
     assert proc.returncode == 2 and "--arch cpu" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("preset", ["draft", "standard", "fine"])
+def test_each_preset_runs_a_lit_scene(tmp_path, preset):
+    """Every preset's knob values load and run a short lit clamped scene to the end."""
+    from lcetaichi.scene import apply_preset
+    raw = {"name": "preset-" + preset, "strip": {"length_um": 300.0, "prestrain": 0.1},
+           "output": {"render": False},
+           "stages": [{"duration": 0.002},
+                      {"mask": "aperture", "width_um": 100.0, "intensity_mW_cm2": 45.0, "duration": 0.004},
+                      {"light": "off", "duration": 0.002}]}
+    scene = scene_from_dict(raw, overrides=apply_preset(preset))
+    summary = run_scene(scene, tmp_path / preset, quiet=True)
+    assert summary["status"] == "completed"
+    assert np.isfinite(summary["mid_deflection_um"]) and summary["steps"] > 0
+    assert summary["scene"]["mesh"]["rows"] == scene.mesh.rows

@@ -165,7 +165,13 @@ def test_bad_overrides(tmp_path, override, words):
 def test_presets():
     assert set(PRESETS) == {"draft", "standard", "fine"}
     rows = [scene_from_dict({}, overrides=apply_preset(p)).mesh.rows for p in ("draft", "standard", "fine")]
-    assert rows == [2, 4, 8]
+    assert rows == [2, 3, 4]
+    fine = scene_from_dict({}, overrides=apply_preset("fine"))
+    default = scene_from_dict({})
+    # fine is the speed-accuracy table's reference: every knob at its accurate default
+    assert (fine.mesh, fine.light, fine.dynamics) == (default.mesh, default.light, default.dynamics)
+    draft = scene_from_dict({}, overrides=apply_preset("draft"))
+    assert draft.dynamics.bulk_scaling == 0.2 and draft.light.time_scale == 150.0
     # The user's --set comes after the preset and wins.
     assert scene_from_dict({}, overrides=apply_preset("fine") + ["mesh.rows=3"]).mesh.rows == 3
     with pytest.raises(SceneError, match=r'"drft".*did you mean "draft".*"standard"'):

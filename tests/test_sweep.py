@@ -193,7 +193,8 @@ def test_shipped_definitions_and_the_analytic_overlay(tmp_path, name, mask, init
     from lcetaichi.analytic.fe_overlay import read_fe_sweep
 
     defn = load_definition(ROOT / "scenes" / f"{name}.toml")
-    assert defn.preset == "draft" and defn.size == 36 and defn.base_error is None
+    assert defn.preset == "draft" and defn.size == {"sweep-aperture": 56, "sweep-screen": 30}[name]
+    assert defn.base_error is None
     assert defn.keys == ["stages.1.intensity_mW_cm2", "stages.1.width_um"]
     assert defn.base_scene["stages"][1]["mask"] == mask and defn.base_scene["strip"]["initial"] == initial
     # a finished table by hand (no FE): snapped in the middle of the grid, one failed point
@@ -210,7 +211,7 @@ def test_shipped_definitions_and_the_analytic_overlay(tmp_path, name, mask, init
             row.update(status="failed", snapped=None, error="boom")
         table.append(row)
     res = plot_sweep(out, analytic=True, resolution=6)
-    assert res["counts"]["pending"] == 16 and res["counts"]["failed"] == 1
+    assert res["counts"]["pending"] == defn.size - 20 and res["counts"]["failed"] == 1
     analytic = res["report"]["analytic"]
     assert analytic["initial_state"] == initial and analytic["setup"]["mask"] == mask
     assert len(analytic["snap"]) == 6 and any(any(r) for r in analytic["snap"])  # an island
