@@ -347,9 +347,8 @@ class Engine:
             self.energy_elastic[None] += w_el
             self.energy_nematic[None] += w_nem
 
-    @ti.kernel
-    def compute_forces(self):
-        """Fill node_f with -dU/dx and the elastic/nematic energies (no dissipation)."""
+    @ti.func
+    def forces_in_order(self):
         if ti.static(self.deterministic):
             # one serial block: a fixed sum order, and no task dispatch per loop (each
             # top-level loop or statement is a task costing tens of microseconds)
@@ -360,15 +359,15 @@ class Engine:
             self.force_pass()
 
     @ti.kernel
+    def compute_forces(self):
+        """Fill node_f with -dU/dx and the elastic/nematic energies (no dissipation)."""
+        self.forces_in_order()
+
+    @ti.kernel
     def finish_chunk(self):
         """Forces and energies at the current state (what advance left, recomputed in the same
         order), then the report."""
-        if ti.static(self.deterministic):
-            ti.loop_config(serialize=True)
-            for _ in range(1):
-                self.force_pass()
-        else:
-            self.force_pass()
+        self.forces_in_order()
         ti.loop_config(serialize=True)
         for _ in range(1):
             self.fill_report()
