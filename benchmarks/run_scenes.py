@@ -22,7 +22,8 @@ sys.path.insert(0, str(ROOT))
 from lcetaichi import output  # noqa: E402
 
 FIELDS = ["scene", "preset", "status", "initial_state", "final_state", "snapped", "snap_time_s",
-          "energy_release_mJ_cm3", "mid_deflection_um", "steps", "wall_s", "message"]
+          "snap_time_after_light_s", "energy_release_mJ_cm3", "mid_deflection_um", "steps", "wall_s",
+          "message"]
 
 
 def main(argv=None):
@@ -31,8 +32,13 @@ def main(argv=None):
     ap.add_argument("--only", default="", help="comma-separated scene names (default: all)")
     ap.add_argument("--out", default="runs/scenes")
     ap.add_argument("--set", action="append", default=[], help="extra overrides for every scene")
+    ap.add_argument("--markdown", action="store_true",
+                    help="only print the finished table as markdown (from the run folders)")
     args = ap.parse_args(argv)
     out = Path(args.out)
+    if args.markdown:
+        print(markdown(out, args.preset))
+        return
     names = [n for n in args.only.split(",") if n] or sorted(
         p.stem for p in (ROOT / "scenes").glob("*.toml") if not p.stem.startswith("sweep-"))
     rows = []
@@ -63,6 +69,32 @@ def main(argv=None):
         w.writeheader()
         w.writerows(rows)
         output.write_text(out / f"outcomes_{args.preset}.csv", buf.getvalue())
+
+
+def markdown(out: Path, preset: str) -> str:
+    """The outcome table of docs/runs.md, read from the run folders' summaries."""
+    rows = json.loads((out / f"outcomes_{preset}.json").read_text())
+    lines = ["| scene | start → end | snapped | snap time after light on | energy released | "
+             "mid-span at the end of each stage from the first lit one | steps | wall |",
+             "|---|---|---|---:|---:|---|---:|---:|"]
+    for r in sorted(rows, key=lambda r: r["scene"]):
+        path = out / preset / r["scene"] / "summary.json"
+        if not path.exists():
+            lines.append(f"| {r['scene']} | {r.get('status')} | | | | | | |")
+            continue
+        s = json.loads(path.read_text())
+        stages = s["scene"]["stages"]
+        first_lit = next((k for k, st in enumerate(stages) if (st["light"] == "on" and st["intensity_mW_cm2"] > 0)
+                          or st.get("cis_fraction") is not None), 0)
+        t_on = s["stages"][first_lit - 1]["end_time_s"] if first_lit > 0 else 0.0
+        after = s["snap_time_s"] - t_on if s.get("snap_time_s") is not None else None
+        mids = " / ".join(f"{st['mid_deflection_um']:+.1f}" for st in s["stages"][first_lit:])
+        release = s.get("energy_release_mJ_cm3")
+        lines.append(
+            f"| {r['scene']} | {s['initial_state']} → {s['final_state']} | {'yes' if s['snapped'] else 'no'} | "
+            f"{'' if after is None else f'{after:.3f} s'} | {'' if release is None else f'{release:.2f} mJ/cm³'} | "
+            f"{mids} µm | {s['steps']} | {r['wall_s']:.0f} s |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -7,8 +7,8 @@ Three problems, each run as a separate `lcetaichi` process per variant (one at a
 wall times are comparable; the machine's load is recorded beside them):
 
 - snap: the headline scene (aperture 300 um, 45 mW/cm^2, start down; pre-strain, light, dark):
-  outcome and snap time, against the reference variant `ref` (rows 4, every knob at its most
-  accurate default);
+  outcome and snap time counted from when the light comes on, against the reference variant
+  `ref` (rows 4, every knob at its most accurate default);
 - dark: the dark clamped strip's mid-span deflection (clamped-dark-down), against `ref`;
 - free: the free strip's steady curvature at 40 mW/cm^2 (the calibration point, `free-strip`
   command, light normal to the strip), against `ref`.
@@ -96,15 +96,19 @@ def run_variant(label: str, problem: str, out: Path) -> dict:
     run_dir = out / problem / label
     py = [sys.executable, "-m", "lcetaichi"]
     if problem == "free":
-        free = [o for o in overrides if not o.startswith(("light.time_scale", "light.pass_interval"))]
-        cmd = py + ["free-strip", "--intensities", "40", "--out", str(run_dir), "--no-figure",
-                    "--quiet"] + _args([o for o in free if not o.startswith("mesh.rows")])
+        # free-strip takes no --preset: spell the preset out (its rows last, so a later
+        # mesh.rows override still wins); R and the light-pass interval do not enter the
+        # quasi-static light solver
+        from lcetaichi.scene import PRESETS
+        expanded = []
+        it = iter(overrides)
+        for o in it:
+            expanded += list(PRESETS[next(it)]) if o == "--preset" else [o]
+        free = [o for o in expanded if not o.startswith(("light.time_scale", "light.pass_interval"))]
         rows = [o.split("=")[1] for o in free if o.startswith("mesh.rows")]
-        preset = {"draft": "2", "standard": "4", "fine": "8"}
-        if "--preset" in free:
-            rows = [preset.get(free[free.index("--preset") + 1], "4")]
-            cmd = [c for c in cmd if c not in ("--preset",) + tuple(preset)]
-        cmd += ["--rows", rows[0] if rows else "4"]
+        cmd = py + ["free-strip", "--intensities", "40", "--out", str(run_dir), "--no-figure",
+                    "--quiet", "--rows", rows[-1] if rows else "4"]
+        cmd += _args([o for o in free if not o.startswith("mesh.rows")])
     else:
         scene = "aperture-300um-45mW" if problem == "snap" else "clamped-dark-down"
         cmd = py + ["run", str(ROOT / "scenes" / f"{scene}.toml"), "--out", str(run_dir), "--force",
@@ -126,7 +130,8 @@ def run_variant(label: str, problem: str, out: Path) -> dict:
         s = json.loads((run_dir / "summary.json").read_text())
         row.update(steps=s["steps"], run_wall_s=s["wall_s"], final_state=s["final_state"],
                    snapped=s["snapped"], snap_time_s=s["snap_time_s"],
-                   value=s["snap_time_s"] if problem == "snap" else s["mid_deflection_um"])
+                   value=(s["snap_time_s"] - s["stages"][0]["end_time_s"] if s["snap_time_s"] is not None
+                          else None) if problem == "snap" else s["mid_deflection_um"])
     return row
 
 
@@ -192,6 +197,9 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default="runs/knobs")
     ap.add_argument("--force", action="store_true", help="redo variants already in the table")
     ap.add_argument("--report", action="store_true", help="only rebuild the table and plot")
+    ap.add_argument("--revalue", action="store_true",
+                    help="re-read every finished run's value from its summary (after a change of "
+                         "definition)")
     ap.add_argument("--merge", action="append", default=[], metavar="DIR",
                     help="first fold DIR/knobs.json (a study run in parallel) into --out's table")
     args = ap.parse_args(argv)
@@ -201,6 +209,15 @@ def main(argv=None) -> None:
         rows = json.loads(table.read_text()) if table.exists() else []
         for r in json.loads((Path(other) / "knobs.json").read_text()):
             rows = [q for q in rows if not (q["label"] == r["label"] and q["problem"] == r["problem"])] + [r]
+        output.write_json(table, rows)
+    if args.revalue and table.exists():
+        rows = json.loads(table.read_text())
+        for r in rows:
+            path = out / r["problem"] / r["label"] / "summary.json"
+            if r["problem"] == "snap" and path.exists():
+                s = json.loads(path.read_text())
+                if s["snap_time_s"] is not None:
+                    r["value"] = s["snap_time_s"] - s["stages"][0]["end_time_s"]
         output.write_json(table, rows)
     if not args.report:
         labels = [x for x in args.only.split(",") if x] or list(VARIANTS)

@@ -365,6 +365,11 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
     summary = {
         "name": scene.name, "status": status, "message": message,
         **outcome,
+        # the same crossing, timed from when the light came on (independent of how long the
+        # dark preparation took to meet its steady test)
+        "light_on_s": t_start,
+        "snap_time_after_light_s": (outcome["snap_time_s"] - t_start
+                                    if outcome["snap_time_s"] is not None else None),
         "energy_release_mJ_cm3": release,
         "mid_deflection_um": d * 1e6,
         "length_ratio": measure.length_ratio(mesh, x),

@@ -30,7 +30,7 @@ def test_cli_run_writes_summary_and_trajectory(tmp_path):
         capture_output=True, text=True, cwd=tmp_path, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
-    for key in ("initial_state", "final_state", "snapped", "snap_time_s", "mid_deflection_um",
+    for key in ("initial_state", "final_state", "snapped", "snap_time_s", "snap_time_after_light_s", "light_on_s", "mid_deflection_um",
                 "length_ratio", "thickness_ratio", "curvature_rad_per_um", "energies_J_per_m",
                 "steps", "wall_s", "scene", "versions"):
         assert key in summary
