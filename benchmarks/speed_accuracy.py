@@ -166,7 +166,7 @@ def _pareto(rows: list[dict], path: Path) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     for ax, problem in zip(axes, PROBLEMS):
         pts = [(r["wall_s"], abs(r["error_pct"]), r["label"]) for r in rows
-               if r["problem"] == problem and "error_pct" in r and r["label"] != "ref"]
+               if r["problem"] == problem and "error_pct" in r and r["label"] not in ("ref", "fine")]
         if not pts:
             continue
         for w, e, lab in pts:
