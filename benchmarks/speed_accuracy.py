@@ -91,6 +91,14 @@ def _args(overrides: list[str]) -> list[str]:
     return out
 
 
+def snap_after_light(summary: dict) -> float | None:
+    """The snap time counted from when the light came on (stage 0 of the headline scene is the
+    dark relax; summaries written before `snap_time_after_light_s` existed lack that field)."""
+    if summary["snap_time_s"] is None:
+        return None
+    return summary["snap_time_s"] - summary["stages"][0]["end_time_s"]
+
+
 def run_variant(label: str, problem: str, out: Path) -> dict:
     knob, overrides = VARIANTS[label]
     run_dir = out / problem / label
@@ -130,8 +138,7 @@ def run_variant(label: str, problem: str, out: Path) -> dict:
         s = json.loads((run_dir / "summary.json").read_text())
         row.update(steps=s["steps"], run_wall_s=s["wall_s"], final_state=s["final_state"],
                    snapped=s["snapped"], snap_time_s=s["snap_time_s"],
-                   value=(s["snap_time_s"] - s["stages"][0]["end_time_s"] if s["snap_time_s"] is not None
-                          else None) if problem == "snap" else s["mid_deflection_um"])
+                   value=snap_after_light(s) if problem == "snap" else s["mid_deflection_um"])
     return row
 
 
@@ -215,9 +222,7 @@ def main(argv=None) -> None:
         for r in rows:
             path = out / r["problem"] / r["label"] / "summary.json"
             if r["problem"] == "snap" and path.exists():
-                s = json.loads(path.read_text())
-                if s["snap_time_s"] is not None:
-                    r["value"] = s["snap_time_s"] - s["stages"][0]["end_time_s"]
+                r["value"] = snap_after_light(json.loads(path.read_text()))
         output.write_json(table, rows)
     if not args.report:
         labels = [x for x in args.only.split(",") if x] or list(VARIANTS)

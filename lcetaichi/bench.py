@@ -306,10 +306,15 @@ def _calibrate(timer, run, target_s: float) -> int:
         n *= 4
 
 
+def scene_default(section: str, attr: str) -> float:
+    """A scene key's default, e.g. ("mesh", "aspect")."""
+    from .scene import SCHEMA
+    return float(next(k.default for k in SCHEMA[section] if k.attr == attr))
+
+
 def default_aspect() -> float:
     """The scene default of mesh.aspect (element length over thickness)."""
-    from .scene import SCHEMA
-    return float(next(k.default for k in SCHEMA["mesh"] if k.attr == "aspect"))
+    return scene_default("mesh", "aspect")
 
 
 def _strip(rows: int):
@@ -404,8 +409,7 @@ def bench_rows(ti, rows: int, bits: int, threads, arch: str, steps, repeats: int
     # the runner's chunk: light pass + isomerization + forces + steps + report
     from .engine import first_bending_frequency
     from .light import LightModel
-    from .scene import SCHEMA
-    pass_rad = float(next(k.default for k in SCHEMA["light"] if k.attr == "pass_interval_rad"))
+    pass_rad = scene_default("light", "pass_interval_rad")
     n_chunk = max(32, int(round(pass_rad / (first_bending_frequency(LENGTH, THICKNESS, mat) * dt))))
     light = LightModel(mesh)
     light.set_lab_intervals(None)

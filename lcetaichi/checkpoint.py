@@ -26,6 +26,7 @@ _SNAP_LISTS = ("snap_x", "snap_cis")
 
 def save(out_dir: Path, sim, recorder, stage: int, t0: float, reports: list, driver) -> None:
     eng, tr = sim.engine, recorder.traj
+    top_mode = getattr(eng, "top_mode", None)
     arrays = {
         "node_x": eng.node_x.to_numpy(), "node_v": eng.node_v.to_numpy(),
         "node_f": eng.node_f.to_numpy(), "node_cis": eng.node_cis.to_numpy(),
@@ -35,8 +36,7 @@ def save(out_dir: Path, sim, recorder, stage: int, t0: float, reports: list, dri
         "dt": np.array(sim.dt), "record_steps": np.array(sim.record_steps), "stage_index": np.array(stage), "stage_t0": np.array(t0),
         "recorder_every": np.array(recorder.every), "recorder_count": np.array(recorder.count),
         # the Lanczos start of the next time-step measurement (the same dt after a resume)
-        "top_mode": np.asarray(getattr(eng, "top_mode", None) if getattr(eng, "top_mode", None) is not None
-                               else np.zeros(0)),
+        "top_mode": np.zeros(0) if top_mode is None else top_mode,
     }
     for name in _TRAJ_LISTS:
         arrays["traj_" + name] = np.array(getattr(tr, name))

@@ -402,6 +402,12 @@ class Engine:
             self.good_cis[i] = self.node_cis[i]
 
     @ti.func
+    def flag_if_nonfinite(self, i):
+        s = self.node_x[i].sum() + self.node_v[i].sum()
+        if not (ti.abs(s) <= 1e30):  # also true for NaN; `s == s` folds away under fast math
+            ti.atomic_or(self.status[None], STATUS_NONFINITE)
+
+    @ti.func
     def fill_report(self):
         """Kinetic energy, the finite check, the largest free-node force, the mid-span node and
         the shortest spacing into `report` (after force_pass: the energies are current)."""
@@ -410,9 +416,7 @@ class Engine:
         for i in range(self.node_count):
             v = self.node_v[i]
             kinetic += 0.5 * self.node_mass[i] * v.norm_sqr()
-            s = self.node_x[i].sum() + v.sum()
-            if not (ti.abs(s) <= 1e30):  # also true for NaN; `s == s` folds away under fast math
-                self.status[None] |= STATUS_NONFINITE
+            self.flag_if_nonfinite(i)
             if self.node_inv_mass[i] > 0.0:
                 fmax = ti.max(fmax, self.node_f[i].norm())
         smin = 1e30
@@ -484,9 +488,7 @@ class Engine:
     @ti.kernel
     def check_finite(self):
         for i in self.node_x:
-            s = self.node_x[i].sum() + self.node_v[i].sum()
-            if not (ti.abs(s) <= 1e30):  # also true for NaN; `s == s` folds away under fast math
-                ti.atomic_or(self.status[None], STATUS_NONFINITE)
+            self.flag_if_nonfinite(i)
 
     # ---- Python-side driver helpers ----------------------------------------------------
     def advance(self, nsteps: int, dt: float, serial=None) -> None:

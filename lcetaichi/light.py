@@ -126,11 +126,10 @@ class LightModel:
         self.residual = ti.field(real, shape=())
         self.cis_max = ti.field(real, shape=())
         self.mixed_rays = ti.field(ti.i32, shape=())
-        # the serial CPU pass (beer_serial): its outcome flag, sizes and column origin
+        # the serial CPU pass (beer_serial): its outcome flag and the columns it needed
         self.serial = backend.current_arch() == "cpu"
         self.pass_flag = ti.field(ti.i32, shape=())
-        self.pass_need = ti.field(ti.i32, shape=2)
-        self.pass_x0 = ti.field(real, shape=())
+        self.pass_cols = ti.field(ti.i32, shape=())
         # bins: sized for three times the strip's length and twice the flat strip's fill;
         # grown (new fields, passed to the kernels as arguments) if a configuration needs more
         self._alloc_columns(int(math.ceil(3.0 * max(mesh.length, mesh.thickness) / self.column_width)) + 8)
@@ -196,8 +195,10 @@ class LightModel:
         k1 = ti.min(ncols - 1, ti.cast(ti.floor((hi - x0) / w), ti.i32))
         return k0, k1
 
-    @ti.kernel
-    def count_bins(self, x: ti.template(), col_count: ti.template(), x0: float, w: float, ncols: ti.i32):
+    # Binning bodies, shared by the multi-kernel path (count_bins, prefix_bins, fill_bins: the
+    # loops run in parallel) and by beer_serial (the same loops inside one serial task).
+    @ti.func
+    def count_into(self, x: ti.template(), col_count: ti.template(), x0, w, ncols):
         for k in range(ncols):
             col_count[k] = 0
         for t in range(self.tri_count):
@@ -205,25 +206,41 @@ class LightModel:
             for k in range(k0, k1 + 1):
                 ti.atomic_add(col_count[k], 1)
 
-    @ti.kernel
-    def prefix_bins(self, col_count: ti.template(), col_start: ti.template(),
-                    col_cursor: ti.template(), ncols: ti.i32):
-        self.bin_total[None] = 0
-        ti.loop_config(serialize=True)
+    @ti.func
+    def prefix_into(self, col_count: ti.template(), col_start: ti.template(),
+                    col_cursor: ti.template(), ncols):
+        """Exclusive prefix sum (must run serially); the total goes to bin_total."""
+        total = 0
         for k in range(ncols):
-            s = self.bin_total[None]
-            col_start[k] = s
-            col_cursor[k] = s
-            self.bin_total[None] = s + col_count[k]
+            col_start[k] = total
+            col_cursor[k] = total
+            total += col_count[k]
+        self.bin_total[None] = total
 
-    @ti.kernel
-    def fill_bins(self, x: ti.template(), col_cursor: ti.template(), bin_tri: ti.template(),
-                  x0: float, w: float, ncols: ti.i32):
+    @ti.func
+    def fill_into(self, x: ti.template(), col_cursor: ti.template(), bin_tri: ti.template(),
+                  x0, w, ncols):
         for t in range(self.tri_count):
             k0, k1 = self.tri_column_range(x, t, x0, w, ncols)
             for k in range(k0, k1 + 1):
                 s = ti.atomic_add(col_cursor[k], 1)
                 bin_tri[s] = t
+
+    @ti.kernel
+    def count_bins(self, x: ti.template(), col_count: ti.template(), x0: float, w: float, ncols: ti.i32):
+        self.count_into(x, col_count, x0, w, ncols)
+
+    @ti.kernel
+    def prefix_bins(self, col_count: ti.template(), col_start: ti.template(),
+                    col_cursor: ti.template(), ncols: ti.i32):
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            self.prefix_into(col_count, col_start, col_cursor, ncols)
+
+    @ti.kernel
+    def fill_bins(self, x: ti.template(), col_cursor: ti.template(), bin_tri: ti.template(),
+                  x0: float, w: float, ncols: ti.i32):
+        self.fill_into(x, col_cursor, bin_tri, x0, w, ncols)
 
     @ti.kernel
     def sort_bins(self, col_start: ti.template(), col_count: ti.template(), bin_tri: ti.template(),
@@ -362,7 +379,7 @@ class LightModel:
         multi-kernel path pays a launch and a task dispatch per loop, which at draft meshes
         costs more than the pass.  Triangles enter their bins in index order, so the sums run
         in the same order as the sorted bins of `bin`.  pass_flag: 0 done, 1 columns or 2 bins
-        over capacity (sizes in pass_need), 3 positions not finite."""
+        over capacity (needed: pass_cols, bin_total), 3 positions not finite."""
         ti.loop_config(serialize=True)
         for _ in range(1):
             self.pass_flag[None] = 0
@@ -376,31 +393,16 @@ class LightModel:
             else:
                 x0 = lo - 0.5 * w
                 ncols = ti.cast(ti.floor((hi - x0) / w), ti.i32) + 2
-                self.pass_x0[None] = x0
-                self.pass_need[0] = ncols
+                self.pass_cols[None] = ncols
                 if ncols > col_cap:
                     self.pass_flag[None] = 1
                 else:
-                    for k in range(ncols):
-                        col_count[k] = 0
-                    for t in range(self.tri_count):
-                        k0, k1 = self.tri_column_range(x, t, x0, w, ncols)
-                        for k in range(k0, k1 + 1):
-                            col_count[k] += 1
-                    total = 0
-                    for k in range(ncols):
-                        col_start[k] = total
-                        col_cursor[k] = total
-                        total += col_count[k]
-                    self.pass_need[1] = total
-                    if total > bin_cap:
+                    self.count_into(x, col_count, x0, w, ncols)
+                    self.prefix_into(col_count, col_start, col_cursor, ncols)
+                    if self.bin_total[None] > bin_cap:
                         self.pass_flag[None] = 2
                     else:
-                        for t in range(self.tri_count):
-                            k0, k1 = self.tri_column_range(x, t, x0, w, ncols)
-                            for k in range(k0, k1 + 1):
-                                bin_tri[col_cursor[k]] = t
-                                col_cursor[k] += 1
+                        self.fill_into(x, col_cursor, bin_tri, x0, w, ncols)
                         for n in range(self.node_count):
                             self.node_beer(n, x, cis, col_start, col_count, bin_tri, x0, w, ncols,
                                            I0, inv_d)
@@ -418,9 +420,9 @@ class LightModel:
                 if flag == 3:
                     raise RunError("light: node positions are not finite")
                 if flag == 1:
-                    self._alloc_columns(int(1.5 * int(self.pass_need[0])) + 8)
+                    self._alloc_columns(int(1.5 * int(self.pass_cols[None])) + 8)
                 else:
-                    self._alloc_bins(int(1.5 * int(self.pass_need[1])) + 64)
+                    self._alloc_bins(int(1.5 * int(self.bin_total[None])) + 64)
             raise RunError("light: could not size the column bins")  # unreachable in practice
         self.bin(x)
         self.compute_intensity_beer(x, cis, self.col_start, self.col_count, self.bin_tri, self.x0,

@@ -136,16 +136,6 @@ class Simulation:
         self.engine.compute_forces()
 
     # ---- observables ------------------------------------------------------------------
-    def measure_report(self) -> dict:
-        """A chunk report of the current state without stepping (energies recomputed)."""
-        eng = self.engine
-        energies = eng.energies()
-        x = eng.positions()
-        m = self.mesh.midspan_node
-        return {**energies, "max_free_force": self.residual() * self.stress_scale,
-                "mid_x": float(x[m, 0]), "mid_y": float(x[m, 1]),
-                "min_spacing": self.min_spacing(x), "status": 0}
-
     def residual(self) -> float:
         """Largest force on a free node over mu * node spacing (a dimensionless stress imbalance)."""
         f = self.engine.node_f.to_numpy()
@@ -190,12 +180,9 @@ class Recorder:
         self.every = 1
         self.count = 0
 
-    def sample(self, stage: int, report: dict | None = None, force_snapshot: bool = False) -> None:
-        """report: the engine's chunk report (Engine.chunk_report) at the current state; None
-        measures it here."""
+    def sample(self, stage: int, report: dict, force_snapshot: bool = False) -> None:
+        """report: the engine's chunk report (Engine.chunk_report) at the current state."""
         sim, tr = self.sim, self.traj
-        if report is None:
-            report = sim.measure_report()
         tr.time.append(sim.time)
         tr.mid_x.append(report["mid_x"])
         tr.mid_y.append(report["mid_y"])
@@ -270,7 +257,9 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
     every = scene.output.checkpoint_steps
     if resume is None:
         first, reports = 0, []
-        recorder.sample(0, force_snapshot=True)
+        initial = eng.chunk_report()
+        eng.status[None] = initial["status"]  # a flag raised while laying the state: the first chunk acts on it
+        recorder.sample(0, initial, force_snapshot=True)
     else:
         first, reports = int(resume["stage_index"]), list(resume["meta"]["reports"])
     next_checkpoint = (sim.steps // every + 1) * every if every else None
