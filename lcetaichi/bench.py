@@ -506,8 +506,8 @@ def bench_rows(ti, rows: int, bits: int, threads, arch: str, steps, repeats: int
             "variant_speedup": t_eng / t_var, "variant_first_step_s": variant_first_s,
             "variant_cpu_speedup": _median(samples["engine"], 1) / _median(samples["variant"], 1),
             "variant_force_difference": float(
-                np.abs(var.forces() - ref.forces(var.positions(), CIS, var.node_v.to_numpy())).max()
-                / np.abs(ref.forces(var.positions(), CIS, var.node_v.to_numpy())).max()),
+                np.abs(var.forces() - ref.forces(var.positions(), CIS, var.velocities())).max()
+                / np.abs(ref.forces(var.positions(), CIS, var.velocities())).max()),
         })
     return result
 

@@ -28,9 +28,9 @@ def save(out_dir: Path, sim, recorder, stage: int, t0: float, reports: list, dri
     eng, tr = sim.engine, recorder.traj
     top_mode = getattr(eng, "top_mode", None)
     arrays = {
-        "node_x": eng.node_x.to_numpy(), "node_v": eng.node_v.to_numpy(),
-        "node_f": eng.node_f.to_numpy(), "node_cis": eng.node_cis.to_numpy(),
-        "dissipated": np.array(eng.energy_dissipated[None]),
+        "node_x": eng.positions(), "node_v": eng.velocities(),
+        "node_f": eng.nodal_forces(), "node_cis": eng.cis(),
+        "dissipated": np.array(eng.dissipated),
         "time_mech": np.array(sim.time_mech), "steps": np.array(sim.steps),
         "chunks": np.array(sim.chunks), "dt_scale": np.array(sim.dt_scale), "spacing_at_measure": np.array(sim.spacing_at_measure),
         "dt": np.array(sim.dt), "record_steps": np.array(sim.record_steps), "stage_index": np.array(stage), "stage_t0": np.array(t0),
@@ -67,11 +67,8 @@ def load(out_dir: Path, scene) -> dict:
 def restore(sim, recorder, state: dict) -> None:
     """Put the engine, clocks and recorder back as they were when the checkpoint was taken."""
     eng, tr = sim.engine, recorder.traj
-    eng.node_x.from_numpy(state["node_x"])
-    eng.node_v.from_numpy(state["node_v"])
-    eng.node_cis.from_numpy(state["node_cis"])
-    eng.node_f.from_numpy(state["node_f"])
-    eng.energy_dissipated[None] = float(state["dissipated"])
+    eng.set_state(state["node_x"], state["node_v"], state["node_cis"], state["node_f"],
+                  float(state["dissipated"]))
     sim.time_mech = float(state["time_mech"])
     sim.steps = int(state["steps"])
     sim.chunks = int(state["chunks"])

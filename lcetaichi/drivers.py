@@ -51,7 +51,7 @@ class PrescribedCis(CisDriver):
 
     def __init__(self, sim, stage):
         super().__init__(sim, stage)
-        self.start = sim.engine.node_cis.to_numpy()
+        self.start = sim.engine.cis()
         self.target = prescribed_cis(sim.mesh, stage.cis_fraction)
         self.ramp = PRESCRIBED_RAMP_RADIANS / sim.omega1  # mechanical seconds
         if stage.duration is not None:  # a short stage still reaches its prescribed value

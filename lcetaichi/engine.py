@@ -95,12 +95,169 @@ def first_bending_frequency(length: float, thickness: float, material: MaterialP
     return beta ** 2 / length ** 2 * np.sqrt(material.plane_strain_modulus * thickness ** 2 / (12.0 * rho))
 
 
-@ti.data_oriented
-class Engine:
-    """Fields and kernels of one strip.  Build after `backend.init`.
+class StripAccess:
+    """The host-side API of one strip of an Engine (numpy in and out, SI units).
 
-    Fields (all SI; real = f32 or f64 as chosen at init):
-      node_X     (N,) vec2 real, reference positions [m]
+    An Engine is strip 0 of itself; `Engine.strip(b)` gives strip b of a batched Engine.
+    Needs: pool (the Engine that holds the fields), strip_index, node_base, node_count, mesh,
+    material, mass, prescribed."""
+
+    # ---- reading and writing this strip's slice of a field -----------------------------
+    def _read(self, field) -> np.ndarray:
+        a = field.to_numpy()
+        if self.pool.strips == 1:
+            return a
+        return a[self.node_base:self.node_base + self.node_count].copy()
+
+    def _write(self, field, values) -> None:
+        if self.pool.strips == 1:
+            field.from_numpy(np.ascontiguousarray(values, dtype=np.float64))
+            return
+        a = field.to_numpy()
+        a[self.node_base:self.node_base + self.node_count] = values
+        field.from_numpy(a)
+
+    def positions(self) -> np.ndarray:
+        return self._read(self.pool.node_x)
+
+    def velocities(self) -> np.ndarray:
+        return self._read(self.pool.node_v)
+
+    def cis(self) -> np.ndarray:
+        return self._read(self.pool.node_cis)
+
+    def nodal_forces(self) -> np.ndarray:
+        """node_f as it stands (no recompute)."""
+        return self._read(self.pool.node_f)
+
+    def forces(self) -> np.ndarray:
+        self.compute_forces()
+        return self.nodal_forces()
+
+    def set_positions(self, x, v=None) -> None:
+        self._write(self.pool.node_x, np.asarray(x, dtype=np.float64))
+        self._write(self.pool.node_v, np.zeros((self.node_count, 2)) if v is None
+                    else np.asarray(v, dtype=np.float64))
+        self.compute_forces()
+
+    def set_cis(self, cis) -> None:
+        self._write(self.pool.node_cis, np.broadcast_to(np.asarray(cis, dtype=np.float64),
+                                                        (self.node_count,)).copy())
+
+    def set_state(self, x, v, cis, f, dissipated: float) -> None:
+        """Put back a saved state exactly (a checkpoint): forces as saved, not recomputed."""
+        self._write(self.pool.node_x, x)
+        self._write(self.pool.node_v, v)
+        self._write(self.pool.node_cis, cis)
+        self._write(self.pool.node_f, f)
+        self.dissipated = dissipated
+
+    @property
+    def dissipated(self) -> float:
+        return float(self.pool.energy_dissipated[self.strip_index])
+
+    @dissipated.setter
+    def dissipated(self, value: float) -> None:
+        self.pool.energy_dissipated[self.strip_index] = float(value)
+
+    def set_prescribed(self, nodes, targets=None) -> None:
+        """Hold `nodes` at `targets` (default: where they are): zero inverse mass and velocity."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        inv = 1.0 / self.mass
+        inv[nodes] = 0.0
+        self.prescribed = nodes
+        self._write(self.pool.node_inv_mass, inv)
+        if len(nodes):
+            x = self.positions()
+            v = self.velocities()
+            if targets is not None:
+                x[nodes] = targets
+            v[nodes] = 0.0
+            self._write(self.pool.node_x, x)
+            self._write(self.pool.node_v, v)
+
+    # ---- kernels on this strip ------------------------------------------------------
+    def compute_forces(self) -> None:
+        """Fill node_f with -dU/dx and the elastic/nematic energies (no dissipation)."""
+        self.pool.forces_kernel(self.strip_index)
+
+    def mark_good(self) -> None:
+        """Keep the current state: `rewind` returns to it after a blow-up."""
+        self.pool.keep_good(self.strip_index)
+
+    def rewind(self) -> None:
+        """Back to the state of the last mark_good (after a blow-up)."""
+        self.pool.restore_good(self.strip_index)
+        self.pool.status[self.strip_index] = 0
+        self.compute_forces()
+
+    def advance(self, nsteps: int, dt: float, serial=None) -> None:
+        """Advance this strip nsteps (the others of a batch stay).  Requires node_f to hold
+        the forces of the current positions (call compute_forces once after changing
+        positions or cis by hand)."""
+        self.pool.advance_strips({self.strip_index: (nsteps, dt)}, serial=serial)
+
+    def chunk_report(self) -> dict:
+        """The state after an advance (REPORT_KEYS; status as an int), in one kernel and
+        scalar reads.  Clears the status flags."""
+        b = self.strip_index
+        self.pool.finish_chunk(b)
+        # scalar reads: ~6 us each, against ~200 us for to_numpy (an ndarray argument) here
+        out = {k: float(self.pool.report[b, i]) for i, k in enumerate(REPORT_KEYS)}
+        out["status"] = int(round(out["status"]))
+        return out
+
+    def raise_status(self, flags: int) -> None:
+        """Set status flags for the next chunk report to act on."""
+        self.pool.status[self.strip_index] = int(flags)
+
+    def take_status(self) -> int:
+        b = self.strip_index
+        self.pool.check_finite(b)
+        s = int(self.pool.status[b])
+        self.pool.status[b] = 0
+        return s
+
+    def energies(self) -> dict:
+        """Elastic (Gent + bulk), nematic, kinetic and dissipated energy per unit depth [J/m].
+
+        Recomputes node_f at the current positions (harmless: it is what advance expects)."""
+        b = self.strip_index
+        self.compute_forces()
+        self.pool.compute_kinetic(b)
+        return {
+            "elastic": float(self.pool.energy_elastic[b]),
+            "nematic": float(self.pool.energy_nematic[b]),
+            "kinetic": float(self.pool.energy_kinetic[b]),
+            "dissipated": float(self.pool.energy_dissipated[b]),
+        }
+
+
+class StripView(StripAccess):
+    """Strip b of a batched Engine, with the single-strip API (positions, chunk_report, ...).
+    A Simulation drives it as it would a whole Engine."""
+
+    def __init__(self, pool: "Engine", b: int):
+        if not 0 <= b < pool.strips:
+            raise IndexError(f"strip {b} of a batch of {pool.strips}")
+        self.pool, self.strip_index = pool, int(b)
+        self.node_count, self.elem_count = pool.node_count, pool.elem_count
+        self.node_base = b * pool.node_count
+        self.mesh, self.material, self.mass = pool.mesh, pool.material, pool.mass
+        self.mass_scaling, self.mass_damping = pool.mass_scaling, pool.mass_damping
+        self.real = pool.real
+        self.prescribed = np.zeros(0, dtype=np.int64)
+
+
+@ti.data_oriented
+class Engine(StripAccess):
+    """Fields and kernels of one strip, or of a batch of identical strips (`strips` > 1) that
+    the same launches advance (each with its own time step and step count).  Build after
+    `backend.init`.  Node i of strip b is entry b N + i of the node fields, element e entry
+    b E + e; the Engine's own host API is strip 0's, `strip(b)` gives the others.
+
+    Fields (all SI; real = f32 or f64 as chosen at init; N, E per strip; S strips):
+      node_X     (N,) vec2 real, reference positions [m] (the node fields are S N long)
       node_x     (N,) vec2 real, current positions [m]
       node_v     (N,) vec2 real, velocities [m/s]
       node_f     (N,) vec2 real, forces per unit depth [N/m]
@@ -113,7 +270,12 @@ class Engine:
       qp_weight  (9,) real, quadrature weights [m^2]
     """
 
-    def __init__(self, mesh: StripMesh, material: MaterialParams, mass_scaling: float = 1.0):
+    def __init__(self, mesh: StripMesh, material: MaterialParams, mass_scaling: float = 1.0,
+                 strips: int = 1):
+        if strips < 1:
+            raise ValueError(f"strips must be >= 1, got {strips}")
+        self.strips = S = int(strips)
+        self.pool, self.strip_index, self.node_base = self, 0, 0
         self.mesh = mesh
         self.material = material
         self.mass_scaling = float(mass_scaling)
@@ -125,15 +287,16 @@ class Engine:
         self.real = real
         N, E = mesh.node_count, mesh.elem_count
         self.node_count, self.elem_count = N, E
+        SN, SE = S * N, S * E
 
-        self.node_X = ti.Vector.field(2, real, shape=N)
-        self.node_x = ti.Vector.field(2, real, shape=N)
-        self.node_v = ti.Vector.field(2, real, shape=N)
-        self.node_f = ti.Vector.field(2, real, shape=N)
-        self.node_mass = ti.field(real, shape=N)
-        self.node_inv_mass = ti.field(real, shape=N)
-        self.node_cis = ti.field(real, shape=N)
-        self.elem_nodes = ti.field(ti.i32, shape=(E, 9))
+        self.node_X = ti.Vector.field(2, real, shape=SN)
+        self.node_x = ti.Vector.field(2, real, shape=SN)
+        self.node_v = ti.Vector.field(2, real, shape=SN)
+        self.node_f = ti.Vector.field(2, real, shape=SN)
+        self.node_mass = ti.field(real, shape=SN)
+        self.node_inv_mass = ti.field(real, shape=SN)
+        self.node_cis = ti.field(real, shape=SN)
+        self.elem_nodes = ti.field(ti.i32, shape=(SE, 9))
         self.qp_shape = ti.Vector.field(9, real, shape=9)
         self.qp_grad = ti.Matrix.field(2, 9, real, shape=9)
         self.qp_weight = ti.field(real, shape=9)
@@ -145,31 +308,36 @@ class Engine:
         self.eta = ti.field(real, shape=())
         self.director = ti.Vector.field(2, real, shape=())
         self.mass_damping = ti.field(real, shape=())  # gamma [1/s]
-        # bookkeeping
-        self.status = ti.field(ti.i32, shape=())
-        self.energy_elastic = ti.field(real, shape=())
-        self.energy_nematic = ti.field(real, shape=())
-        self.energy_kinetic = ti.field(real, shape=())
-        self.energy_dissipated = ti.field(real, shape=())
+        # bookkeeping, per strip
+        self.status = ti.field(ti.i32, shape=S)
+        self.energy_elastic = ti.field(real, shape=S)
+        self.energy_nematic = ti.field(real, shape=S)
+        self.energy_kinetic = ti.field(real, shape=S)
+        self.energy_dissipated = ti.field(real, shape=S)
+        # what the next advance does to each strip: steps and time step [s]
+        self.strip_steps = ti.field(ti.i32, shape=S)
+        self.strip_dt = ti.field(real, shape=S)
         self.elem_area = ti.field(real, shape=())  # reference element area [m^2] (uniform mesh)
         # End-of-chunk report (REPORT_KEYS), filled by the launch that ran the chunk, so the
         # runner reads one small array per chunk instead of launching a kernel per quantity.
-        self.report = ti.field(real, shape=len(REPORT_KEYS))
+        self.report = ti.field(real, shape=(S, len(REPORT_KEYS)))
         # The state at the start of the last chunk: a blow-up restores it without a host copy.
-        self.good_x = ti.Vector.field(2, real, shape=N)
-        self.good_v = ti.Vector.field(2, real, shape=N)
-        self.good_cis = ti.field(real, shape=N)
+        self.good_x = ti.Vector.field(2, real, shape=SN)
+        self.good_v = ti.Vector.field(2, real, shape=SN)
+        self.good_cis = ti.field(real, shape=SN)
         pairs = mesh.neighbour_pairs()
         self.pair_count = len(pairs)
         self.spacing_pairs = ti.field(ti.i32, shape=(max(1, len(pairs)), 2))
         self.midspan = int(mesh.midspan_node)
 
-        self.node_X.from_numpy(mesh.node_X.astype(np.float64))
-        self.node_x.from_numpy(mesh.node_X.astype(np.float64))
+        X = np.tile(mesh.node_X.astype(np.float64), (S, 1))
+        self.node_X.from_numpy(X)
+        self.node_x.from_numpy(X)
         self.node_v.fill(0.0)
         self.node_f.fill(0.0)
         self.node_cis.fill(0.0)
-        self.elem_nodes.from_numpy(mesh.elem_nodes.astype(np.int32))
+        elem_nodes = np.concatenate([mesh.elem_nodes.astype(np.int64) + b * N for b in range(S)])
+        self.elem_nodes.from_numpy(elem_nodes.astype(np.int32))
         if len(pairs):
             self.spacing_pairs.from_numpy(pairs.astype(np.int32))
         self.qp_shape.from_numpy(mesh.qp_shape)
@@ -179,21 +347,28 @@ class Engine:
         # Gather assembly for the parallel step: elements write their nine nodal forces to
         # elem_f, each node sums its (at most four) entries in a fixed order.  No atomics,
         # deterministic whatever the thread count, portable to GPUs.
-        slots = mesh.elem_nodes.astype(np.int64).ravel()  # slot e * 9 + a -> node
+        slots = elem_nodes.ravel()  # slot e * 9 + a -> node
         order = np.argsort(slots, kind="stable")
-        counts = np.bincount(slots, minlength=N)
-        self.elem_f = ti.Vector.field(2, real, shape=E * 9)  # (E*9,) vec2, element-local forces [N/m]
-        self.node_slot_start = ti.field(ti.i32, shape=N + 1)
-        self.node_slot = ti.field(ti.i32, shape=E * 9)
+        counts = np.bincount(slots, minlength=SN)
+        self.elem_f = ti.Vector.field(2, real, shape=SE * 9)  # (SE*9,) vec2, element-local forces [N/m]
+        self.node_slot_start = ti.field(ti.i32, shape=SN + 1)
+        self.node_slot = ti.field(ti.i32, shape=SE * 9)
         self.node_slot_start.from_numpy(np.concatenate([[0], np.cumsum(counts)]).astype(np.int32))
         self.node_slot.from_numpy(order.astype(np.int32))
         self.mass = mesh.node_volume * material.density * self.mass_scaling
-        self.node_mass.from_numpy(self.mass)
-        self.set_prescribed(np.zeros(0, dtype=np.int64))
+        self.node_mass.from_numpy(np.tile(self.mass, S))
+        self.node_inv_mass.from_numpy(np.tile(1.0 / self.mass, S))
+        self.prescribed = np.zeros(0, dtype=np.int64)
         self.set_material(material)
         self.mass_damping[None] = 0.0
-        self.status[None] = 0
-        self.energy_dissipated[None] = 0.0
+        self.status.fill(0)
+        self.energy_dissipated.fill(0.0)
+        self.strip_steps.fill(0)
+        self.strip_dt.fill(0.0)
+
+    def strip(self, b: int) -> StripAccess:
+        """Strip b (0 is the Engine itself)."""
+        return self if b == 0 else StripView(self, b)
 
     # ---- control ---------------------------------------------------------------------
     def set_material(self, material: MaterialParams) -> None:
@@ -207,28 +382,9 @@ class Engine:
         self.eta[None] = material.viscosity
         self.director[None] = (np.cos(material.director_rad), np.sin(material.director_rad))
 
-    def set_prescribed(self, nodes, targets=None) -> None:
-        """Hold `nodes` at `targets` (default: where they are): zero inverse mass and velocity."""
-        nodes = np.asarray(nodes, dtype=np.int64)
-        inv = 1.0 / self.mass
-        inv[nodes] = 0.0
-        self.prescribed = nodes
-        self.node_inv_mass.from_numpy(inv)
-        if len(nodes):
-            x = self.node_x.to_numpy()
-            v = self.node_v.to_numpy()
-            if targets is not None:
-                x[nodes] = targets
-            v[nodes] = 0.0
-            self.node_x.from_numpy(x)
-            self.node_v.from_numpy(v)
-
-    def set_cis(self, cis) -> None:
-        self.node_cis.from_numpy(np.broadcast_to(np.asarray(cis, dtype=np.float64), (self.node_count,)).copy())
-
     # ---- constitutive law ------------------------------------------------------------
     @ti.func
-    def deviatoric_nematic(self, F, c):
+    def deviatoric_nematic(self, F, c, b):
         """Gent (isochoric) + nematic energy density and first Piola stress at one point."""
         mu, jm, a, n = self.mu[None], self.jm[None], self.coupling[None], self.director[None]
         J = F.determinant()
@@ -239,9 +395,9 @@ class Engine:
         I1bar = j23 * I1
         slack = 1.0 - (I1bar - 3.0) / jm
         if slack <= 1e-9:
-            ti.atomic_or(self.status[None], STATUS_LOCKUP)
+            ti.atomic_or(self.status[b], STATUS_LOCKUP)
         if J <= 0.0:
-            ti.atomic_or(self.status[None], STATUS_INVERTED)
+            ti.atomic_or(self.status[b], STATUS_INVERTED)
         slack = ti.max(slack, 1e-9)
         W_gent = -0.5 * mu * jm * ti.log(slack)
         # F^-T via the cofactor, safe for J -> 0 (the status flag stops the run)
@@ -289,6 +445,7 @@ class Engine:
         does not skip that part).  `atomic`: True adds into node_f atomically (parallel loops), False
         with a plain read-add-write (serialised loops: a float64 atomic add is a compare-and-swap
         loop on a CPU), 2 writes element-local forces to elem_f for the gather step."""
+        b = e // self.elem_count  # the strip
         X = self.element_gather(e, self.node_x)
         cis = ti.Vector.zero(self.real, 9)
         for a in ti.static(range(9)):
@@ -296,7 +453,7 @@ class Engine:
         area = self.elem_area[None]
         Jbar = self.deformed_area(X) / area
         if Jbar <= 0.0:
-            ti.atomic_or(self.status[None], STATUS_INVERTED)
+            ti.atomic_or(self.status[b], STATUS_INVERTED)
         Jbar_c = ti.max(Jbar, 1e-12)
         lnJ = ti.log(Jbar_c)
         p_bulk = self.bulk[None] * lnJ / Jbar_c  # dU_bulk/dJbar per unit area
@@ -311,7 +468,7 @@ class Engine:
             G = self.qp_grad[g]
             F = X @ G.transpose()
             c = self.qp_shape[g].dot(cis)
-            W_gent, W_nem, P, J, Finv_T = self.deviatoric_nematic(F, c)
+            W_gent, W_nem, P, J, Finv_T = self.deviatoric_nematic(F, c, b)
             P += p_bulk * J * Finv_T
             if ti.static(self.viscous):
                 # Kelvin-Voigt: Cauchy stress 2 eta D, pulled back to first Piola
@@ -336,48 +493,61 @@ class Engine:
         return w_el, w_nem, w_visc
 
     # ---- kernels ---------------------------------------------------------------------
+    # Per-strip kernels take the strip b; node i of it is entry b N + i.
     @ti.func
-    def force_pass(self):
-        for i in range(self.node_count):
+    def force_pass(self, b):
+        N, E = self.node_count, self.elem_count
+        for i in range(b * N, b * N + N):
             self.node_f[i] = ti.Vector([0.0, 0.0])
-        self.energy_elastic[None] = 0.0
-        self.energy_nematic[None] = 0.0
-        for e in range(self.elem_count):
-            w_el, w_nem, w_visc = self.element_forces(e, not self.deterministic)
-            self.energy_elastic[None] += w_el
-            self.energy_nematic[None] += w_nem
+        if ti.static(self.deterministic):  # inside one serial task: sum in locals, in order
+            elastic = 0.0
+            nematic = 0.0
+            for e in range(b * E, b * E + E):
+                w_el, w_nem, w_visc = self.element_forces(e, False)
+                elastic += w_el
+                nematic += w_nem
+            self.energy_elastic[b] = elastic
+            self.energy_nematic[b] = nematic
+        else:
+            self.energy_elastic[b] = 0.0
+            self.energy_nematic[b] = 0.0
+            for e in range(b * E, b * E + E):
+                w_el, w_nem, w_visc = self.element_forces(e, True)
+                self.energy_elastic[b] += w_el
+                self.energy_nematic[b] += w_nem
 
     @ti.func
-    def forces_in_order(self):
+    def forces_in_order(self, b):
         if ti.static(self.deterministic):
             # one serial block: a fixed sum order, and no task dispatch per loop (each
             # top-level loop or statement is a task costing tens of microseconds)
             ti.loop_config(serialize=True)
             for _ in range(1):
-                self.force_pass()
+                self.force_pass(b)
         else:
-            self.force_pass()
+            self.force_pass(b)
 
     @ti.kernel
-    def compute_forces(self):
-        """Fill node_f with -dU/dx and the elastic/nematic energies (no dissipation)."""
-        self.forces_in_order()
+    def forces_kernel(self, b: ti.i32):
+        """Fill strip b's node_f with -dU/dx and its elastic/nematic energies."""
+        self.forces_in_order(b)
 
     @ti.kernel
-    def finish_chunk(self):
+    def finish_chunk(self, b: ti.i32):
         """Forces and energies at the current state (what advance left, recomputed in the same
         order), then the report."""
-        self.forces_in_order()
+        self.forces_in_order(b)
         ti.loop_config(serialize=True)
         for _ in range(1):
-            self.fill_report()
+            self.fill_report(b)
 
     @ti.kernel
-    def compute_kinetic(self):
-        self.energy_kinetic[None] = 0.0
+    def compute_kinetic(self, b: ti.i32):
+        self.energy_kinetic[b] = 0.0
+        N = self.node_count
         ti.loop_config(serialize=self.deterministic)
-        for i in range(self.node_count):
-            self.energy_kinetic[None] += 0.5 * self.node_mass[i] * self.node_v[i].norm_sqr()
+        for i in range(b * N, b * N + N):
+            self.energy_kinetic[b] += 0.5 * self.node_mass[i] * self.node_v[i].norm_sqr()
 
     @ti.func
     def kick_drift(self, i, dt):
@@ -395,156 +565,130 @@ class Engine:
         return 0.5 * self.node_mass[i] * v.norm_sqr() * (1.0 - decay * decay)
 
     @ti.func
-    def save_good(self):
-        for i in range(self.node_count):
-            self.good_x[i] = self.node_x[i]
-            self.good_v[i] = self.node_v[i]
-            self.good_cis[i] = self.node_cis[i]
-
-    @ti.func
-    def flag_if_nonfinite(self, i):
+    def flag_if_nonfinite(self, i, b):
         s = self.node_x[i].sum() + self.node_v[i].sum()
         if not (ti.abs(s) <= 1e30):  # also true for NaN; `s == s` folds away under fast math
-            ti.atomic_or(self.status[None], STATUS_NONFINITE)
+            ti.atomic_or(self.status[b], STATUS_NONFINITE)
 
     @ti.func
-    def fill_report(self):
+    def fill_report(self, b):
         """Kinetic energy, the finite check, the largest free-node force, the mid-span node and
         the shortest spacing into `report` (after force_pass: the energies are current)."""
+        N = self.node_count
+        base = b * N
         kinetic = 0.0
         fmax = 0.0
-        for i in range(self.node_count):
+        for i in range(base, base + N):
             v = self.node_v[i]
             kinetic += 0.5 * self.node_mass[i] * v.norm_sqr()
-            self.flag_if_nonfinite(i)
+            self.flag_if_nonfinite(i, b)
             if self.node_inv_mass[i] > 0.0:
                 fmax = ti.max(fmax, self.node_f[i].norm())
         smin = 1e30
         for k in range(self.pair_count):
-            d = self.node_x[self.spacing_pairs[k, 1]] - self.node_x[self.spacing_pairs[k, 0]]
+            d = self.node_x[base + self.spacing_pairs[k, 1]] - self.node_x[base + self.spacing_pairs[k, 0]]
             smin = ti.min(smin, d.norm())
-        self.energy_kinetic[None] = kinetic
-        self.report[0] = self.energy_elastic[None]
-        self.report[1] = self.energy_nematic[None]
-        self.report[2] = kinetic
-        self.report[3] = self.energy_dissipated[None]
-        self.report[4] = fmax
-        self.report[5] = self.node_x[self.midspan][0]
-        self.report[6] = self.node_x[self.midspan][1]
-        self.report[7] = smin
-        self.report[8] = ti.cast(self.status[None], self.real)
-        self.status[None] = 0
+        self.energy_kinetic[b] = kinetic
+        self.report[b, 0] = self.energy_elastic[b]
+        self.report[b, 1] = self.energy_nematic[b]
+        self.report[b, 2] = kinetic
+        self.report[b, 3] = self.energy_dissipated[b]
+        self.report[b, 4] = fmax
+        self.report[b, 5] = self.node_x[base + self.midspan][0]
+        self.report[b, 6] = self.node_x[base + self.midspan][1]
+        self.report[b, 7] = smin
+        self.report[b, 8] = ti.cast(self.status[b], self.real)
+        self.status[b] = 0
 
     @ti.kernel
-    def advance_serial(self, nsteps: ti.i32, dt: float):
-        """nsteps leapfrog steps in one launch, loops serialised (fastest on one CPU core).
-        No energies: summing them costs 30 % of a step (chunk_report computes them once)."""
+    def advance_serial(self):
+        """strip_steps[b] leapfrog steps of strip_dt[b] for every strip b, in one launch with
+        the loops serialised (fastest on one CPU core).  No energies: summing them costs 30 %
+        of a step (chunk_report computes them once)."""
+        N, E = self.node_count, self.elem_count
         ti.loop_config(serialize=True)
         for _ in range(1):  # one serial block (one task)
-            decay = ti.exp(-self.mass_damping[None] * dt)
-            dissipated = 0.0
-            for step in range(nsteps):
-                for i in range(self.node_count):
-                    self.kick_drift(i, dt)
-                for e in range(self.elem_count):
-                    w_el, w_nem, w_visc = self.element_forces(e, False)
-                    if ti.static(self.viscous):
-                        dissipated += dt * w_visc
-                for i in range(self.node_count):
-                    dissipated += self.kick_damp(i, dt, decay)
-            self.energy_dissipated[None] += dissipated
+            for b in range(self.strips):
+                dt = self.strip_dt[b]
+                decay = ti.exp(-self.mass_damping[None] * dt)
+                dissipated = 0.0
+                for step in range(self.strip_steps[b]):
+                    for i in range(b * N, b * N + N):
+                        self.kick_drift(i, dt)
+                    for e in range(b * E, b * E + E):
+                        w_el, w_nem, w_visc = self.element_forces(e, False)
+                        if ti.static(self.viscous):
+                            dissipated += dt * w_visc
+                    for i in range(b * N, b * N + N):
+                        dissipated += self.kick_damp(i, dt, decay)
+                self.energy_dissipated[b] += dissipated
 
     @ti.kernel
-    def mark_good(self):
-        """Keep the current state (good_*): `rewind` returns to it after a blow-up."""
+    def keep_good(self, b: ti.i32):
+        """Keep strip b's current state (good_*): `rewind` returns to it after a blow-up."""
+        N = self.node_count
         ti.loop_config(serialize=True)
         for _ in range(1):
-            self.save_good()
+            for i in range(b * N, b * N + N):
+                self.good_x[i] = self.node_x[i]
+                self.good_v[i] = self.node_v[i]
+                self.good_cis[i] = self.node_cis[i]
 
     @ti.kernel
-    def restore_good(self):
-        for i in range(self.node_count):
+    def restore_good(self, b: ti.i32):
+        N = self.node_count
+        for i in range(b * N, b * N + N):
             self.node_x[i] = self.good_x[i]
             self.node_v[i] = self.good_v[i]
             self.node_cis[i] = self.good_cis[i]
 
     @ti.kernel
-    def step_parallel(self, dt: float):
-        """One leapfrog step in one launch: three parallel loops, forces gathered (no atomics)."""
-        for i in range(self.node_count):
-            self.kick_drift(i, dt)
-        for e in range(self.elem_count):
-            w_el, w_nem, w_visc = self.element_forces(e, 2)
-            if ti.static(self.viscous):
-                self.energy_dissipated[None] += dt * w_visc
-        decay = ti.exp(-self.mass_damping[None] * dt)
-        for i in range(self.node_count):
-            f = ti.Vector([0.0, 0.0])
-            for k in range(self.node_slot_start[i], self.node_slot_start[i + 1]):
-                f += self.elem_f[self.node_slot[k]]
-            self.node_f[i] = f
-            self.energy_dissipated[None] += self.kick_damp(i, dt, decay)
+    def step_parallel(self, step: ti.i32):
+        """Step `step` of the strips with strip_steps[b] > step, all in one launch: three
+        parallel loops over every strip's nodes and elements, forces gathered (no atomics).
+        This is the path that fills a GPU: a batch puts S times the work in each loop."""
+        N, E = self.node_count, self.elem_count
+        for i in range(self.strips * N):
+            b = i // N
+            if step < self.strip_steps[b]:
+                self.kick_drift(i, self.strip_dt[b])
+        for e in range(self.strips * E):
+            b = e // E
+            if step < self.strip_steps[b]:
+                w_el, w_nem, w_visc = self.element_forces(e, 2)
+                if ti.static(self.viscous):
+                    self.energy_dissipated[b] += self.strip_dt[b] * w_visc
+        for i in range(self.strips * N):
+            b = i // N
+            if step < self.strip_steps[b]:
+                dt = self.strip_dt[b]
+                f = ti.Vector([0.0, 0.0])
+                for k in range(self.node_slot_start[i], self.node_slot_start[i + 1]):
+                    f += self.elem_f[self.node_slot[k]]
+                self.node_f[i] = f
+                self.energy_dissipated[b] += self.kick_damp(i, dt, ti.exp(-self.mass_damping[None] * dt))
 
     @ti.kernel
-    def check_finite(self):
-        for i in self.node_x:
-            self.flag_if_nonfinite(i)
+    def check_finite(self, b: ti.i32):
+        N = self.node_count
+        for i in range(b * N, b * N + N):
+            self.flag_if_nonfinite(i, b)
 
     # ---- Python-side driver helpers ----------------------------------------------------
-    def advance(self, nsteps: int, dt: float, serial=None) -> None:
-        """Advance nsteps.  Requires node_f to hold the forces of the current positions
-        (call compute_forces once after changing positions or cis by hand)."""
+    def advance_strips(self, work: dict, serial=None) -> None:
+        """Advance each strip b in `work` {b: (nsteps, dt)} by its steps, all in the same
+        launches; strips not in `work` stay.  Requires node_f to hold the forces of the
+        current positions."""
         if serial is None:
             serial = backend.current_arch() == "cpu"
-        dtv = float(dt)
+        most = 0
+        for b in range(self.strips):
+            n, dt = work.get(b, (0, 0.0))
+            self.strip_steps[b] = int(n)
+            self.strip_dt[b] = float(dt)
+            most = max(most, int(n))
         if serial:
-            self.advance_serial(int(nsteps), dtv)
+            self.advance_serial()
         else:
-            for _ in range(int(nsteps)):
-                self.step_parallel(dtv)
-
-    def chunk_report(self) -> dict:
-        """The state after an advance (REPORT_KEYS; status as an int), in one kernel and one
-        device read.  Clears the status flags."""
-        self.finish_chunk()
-        # scalar reads: ~6 us each, against ~200 us for to_numpy (an ndarray argument) here
-        out = {k: float(self.report[i]) for i, k in enumerate(REPORT_KEYS)}
-        out["status"] = int(round(out["status"]))
-        return out
-
-    def rewind(self) -> None:
-        """Back to the state of the last mark_good (after a blow-up)."""
-        self.restore_good()
-        self.status[None] = 0
-        self.compute_forces()
-
-    def energies(self) -> dict:
-        """Elastic (Gent + bulk), nematic, kinetic and dissipated energy per unit depth [J/m].
-
-        Recomputes node_f at the current positions (harmless: it is what advance expects)."""
-        self.compute_forces()
-        self.compute_kinetic()
-        return {
-            "elastic": float(self.energy_elastic[None]),
-            "nematic": float(self.energy_nematic[None]),
-            "kinetic": float(self.energy_kinetic[None]),
-            "dissipated": float(self.energy_dissipated[None]),
-        }
-
-    def forces(self) -> np.ndarray:
-        self.compute_forces()
-        return self.node_f.to_numpy()
-
-    def positions(self) -> np.ndarray:
-        return self.node_x.to_numpy()
-
-    def set_positions(self, x, v=None) -> None:
-        self.node_x.from_numpy(np.asarray(x, dtype=np.float64))
-        self.node_v.from_numpy(np.zeros((self.node_count, 2)) if v is None else np.asarray(v, dtype=np.float64))
-        self.compute_forces()
-
-    def take_status(self) -> int:
-        self.check_finite()
-        s = int(self.status[None])
-        self.status[None] = 0
-        return s
+            for step in range(most):
+                self.step_parallel(step)

@@ -179,16 +179,18 @@ class LightModel:
 
     # ---- binning ---------------------------------------------------------------------
     @ti.kernel
-    def compute_extent(self, x: ti.template()):
+    def compute_extent(self, x: ti.template(), base: ti.i32):
         self.extent[0] = FAR
         self.extent[1] = -FAR
-        for i in x:
+        for i in range(base, base + self.node_count):
             ti.atomic_min(self.extent[0], x[i][0])
             ti.atomic_max(self.extent[1], x[i][0])
 
     @ti.func
-    def tri_column_range(self, x: ti.template(), t, x0, w, ncols):
-        a, b, c = x[self.tri_nodes[t, 0]][0], x[self.tri_nodes[t, 1]][0], x[self.tri_nodes[t, 2]][0]
+    def tri_column_range(self, x: ti.template(), t, x0, w, ncols, base):
+        a = x[base + self.tri_nodes[t, 0]][0]
+        b = x[base + self.tri_nodes[t, 1]][0]
+        c = x[base + self.tri_nodes[t, 2]][0]
         lo = ti.min(a, ti.min(b, c))
         hi = ti.max(a, ti.max(b, c))
         k0 = ti.max(0, ti.cast(ti.floor((lo - x0) / w), ti.i32))
@@ -198,11 +200,11 @@ class LightModel:
     # Binning bodies, shared by the multi-kernel path (count_bins, prefix_bins, fill_bins: the
     # loops run in parallel) and by beer_serial (the same loops inside one serial task).
     @ti.func
-    def count_into(self, x: ti.template(), col_count: ti.template(), x0, w, ncols):
+    def count_into(self, x: ti.template(), col_count: ti.template(), x0, w, ncols, base):
         for k in range(ncols):
             col_count[k] = 0
         for t in range(self.tri_count):
-            k0, k1 = self.tri_column_range(x, t, x0, w, ncols)
+            k0, k1 = self.tri_column_range(x, t, x0, w, ncols, base)
             for k in range(k0, k1 + 1):
                 ti.atomic_add(col_count[k], 1)
 
@@ -219,16 +221,17 @@ class LightModel:
 
     @ti.func
     def fill_into(self, x: ti.template(), col_cursor: ti.template(), bin_tri: ti.template(),
-                  x0, w, ncols):
+                  x0, w, ncols, base):
         for t in range(self.tri_count):
-            k0, k1 = self.tri_column_range(x, t, x0, w, ncols)
+            k0, k1 = self.tri_column_range(x, t, x0, w, ncols, base)
             for k in range(k0, k1 + 1):
                 s = ti.atomic_add(col_cursor[k], 1)
                 bin_tri[s] = t
 
     @ti.kernel
-    def count_bins(self, x: ti.template(), col_count: ti.template(), x0: float, w: float, ncols: ti.i32):
-        self.count_into(x, col_count, x0, w, ncols)
+    def count_bins(self, x: ti.template(), col_count: ti.template(), x0: float, w: float, ncols: ti.i32,
+                   base: ti.i32):
+        self.count_into(x, col_count, x0, w, ncols, base)
 
     @ti.kernel
     def prefix_bins(self, col_count: ti.template(), col_start: ti.template(),
@@ -239,8 +242,8 @@ class LightModel:
 
     @ti.kernel
     def fill_bins(self, x: ti.template(), col_cursor: ti.template(), bin_tri: ti.template(),
-                  x0: float, w: float, ncols: ti.i32):
-        self.fill_into(x, col_cursor, bin_tri, x0, w, ncols)
+                  x0: float, w: float, ncols: ti.i32, base: ti.i32):
+        self.fill_into(x, col_cursor, bin_tri, x0, w, ncols, base)
 
     @ti.kernel
     def sort_bins(self, col_start: ti.template(), col_count: ti.template(), bin_tri: ti.template(),
@@ -257,10 +260,11 @@ class LightModel:
                     b -= 1
                 bin_tri[b + 1] = t
 
-    def bin(self, x) -> None:
-        """Bin the sub-triangles of configuration `x` (a vec2 field) into lab columns."""
+    def bin(self, x, base: int = 0) -> None:
+        """Bin the sub-triangles of configuration `x` (a vec2 field; this mesh's node i is
+        entry base + i) into lab columns."""
         w = self.column_width
-        self.compute_extent(x)
+        self.compute_extent(x, base)
         lo, hi = float(self.extent[0]), float(self.extent[1])
         if not (math.isfinite(lo) and math.isfinite(hi)):
             raise RunError("light: node positions are not finite")
@@ -268,12 +272,12 @@ class LightModel:
         ncols = int(math.floor((hi - x0) / w)) + 2
         if ncols > self.col_capacity:
             self._alloc_columns(int(1.5 * ncols) + 8)
-        self.count_bins(x, self.col_count, x0, w, ncols)
+        self.count_bins(x, self.col_count, x0, w, ncols, base)
         self.prefix_bins(self.col_count, self.col_start, self.col_cursor, ncols)
         total = int(self.bin_total[None])
         if total > self.bin_capacity:
             self._alloc_bins(int(1.5 * total) + 64)
-        self.fill_bins(x, self.col_cursor, self.bin_tri, x0, w, ncols)
+        self.fill_bins(x, self.col_cursor, self.bin_tri, x0, w, ncols, base)
         self.sort_bins(self.col_start, self.col_count, self.bin_tri, ncols)
         self.x0, self.ncols = x0, ncols
 
@@ -345,14 +349,17 @@ class LightModel:
     # ---- Beer pass: given n_t at the nodes ---------------------------------------------
     @ti.func
     def node_beer(self, n, x: ti.template(), cis: ti.template(), col_start: ti.template(),
-                  col_count: ti.template(), bin_tri: ti.template(), x0, w, ncols, I0, inv_d):
-        p = x[n]
+                  col_count: ti.template(), bin_tri: ti.template(), x0, w, ncols, I0, inv_d, base):
+        """Node n's intensity (x and cis hold this mesh's node i at entry base + i)."""
+        p = x[base + n]
         k = self.node_column(p[0], x0, w, ncols)
         tau_r = 0.0
         tau_l = 0.0
         for s in range(col_start[k], col_start[k] + col_count[k]):
             t = bin_tri[s]
-            i0, i1, i2 = self.tri_nodes[t, 0], self.tri_nodes[t, 1], self.tri_nodes[t, 2]
+            i0 = base + self.tri_nodes[t, 0]
+            i1 = base + self.tri_nodes[t, 1]
+            i2 = base + self.tri_nodes[t, 2]
             nt = ti.Vector([1.0 - cis[i0], 1.0 - cis[i1], 1.0 - cis[i2]])
             for side in ti.static(range(2)):
                 c, y, W = self.ray_hits(x[i0], x[i1], x[i2], p[0], side)
@@ -367,14 +374,14 @@ class LightModel:
     @ti.kernel
     def compute_intensity_beer(self, x: ti.template(), cis: ti.template(), col_start: ti.template(),
                     col_count: ti.template(), bin_tri: ti.template(), x0: float, w: float,
-                    ncols: ti.i32, I0: float, inv_d: float):
+                    ncols: ti.i32, I0: float, inv_d: float, base: ti.i32):
         for n in range(self.node_count):
-            self.node_beer(n, x, cis, col_start, col_count, bin_tri, x0, w, ncols, I0, inv_d)
+            self.node_beer(n, x, cis, col_start, col_count, bin_tri, x0, w, ncols, I0, inv_d, base)
 
     @ti.kernel
     def beer_serial(self, x: ti.template(), cis: ti.template(), col_count: ti.template(),
                     col_start: ti.template(), col_cursor: ti.template(), bin_tri: ti.template(),
-                    w: float, I0: float, inv_d: float, col_cap: ti.i32, bin_cap: ti.i32):
+                    w: float, I0: float, inv_d: float, col_cap: ti.i32, bin_cap: ti.i32, base: ti.i32):
         """The whole Beer pass (extent, binning, rays) as one serial task, for a CPU: the
         multi-kernel path pays a launch and a task dispatch per loop, which at draft meshes
         costs more than the pass.  Triangles enter their bins in index order, so the sums run
@@ -385,7 +392,7 @@ class LightModel:
             self.pass_flag[None] = 0
             lo = FAR
             hi = -FAR
-            for i in range(self.node_count):
+            for i in range(base, base + self.node_count):
                 lo = ti.min(lo, x[i][0])
                 hi = ti.max(hi, x[i][0])
             if not (ti.abs(lo) < FAR and ti.abs(hi) < FAR):  # NaN-safe under fast math
@@ -397,23 +404,24 @@ class LightModel:
                 if ncols > col_cap:
                     self.pass_flag[None] = 1
                 else:
-                    self.count_into(x, col_count, x0, w, ncols)
+                    self.count_into(x, col_count, x0, w, ncols, base)
                     self.prefix_into(col_count, col_start, col_cursor, ncols)
                     if self.bin_total[None] > bin_cap:
                         self.pass_flag[None] = 2
                     else:
-                        self.fill_into(x, col_cursor, bin_tri, x0, w, ncols)
+                        self.fill_into(x, col_cursor, bin_tri, x0, w, ncols, base)
                         for n in range(self.node_count):
                             self.node_beer(n, x, cis, col_start, col_count, bin_tri, x0, w, ncols,
-                                           I0, inv_d)
+                                           I0, inv_d, base)
 
-    def compute_beer(self, x, cis, intensity: float, depth: float) -> None:
-        """node_intensity from configuration x (vec2 field) and cis fraction field cis."""
+    def compute_beer(self, x, cis, intensity: float, depth: float, base: int = 0) -> None:
+        """node_intensity from configuration x (vec2 field) and cis fraction field cis (this
+        mesh's node i at entry base + i of both)."""
         if self.serial:
             for _ in range(4):
                 self.beer_serial(x, cis, self.col_count, self.col_start, self.col_cursor, self.bin_tri,
                                  self.column_width, float(intensity), 1.0 / float(depth),
-                                 self.col_capacity, self.bin_capacity)
+                                 self.col_capacity, self.bin_capacity, base)
                 flag = int(self.pass_flag[None])
                 if flag == 0:
                     return
@@ -424,9 +432,9 @@ class LightModel:
                 else:
                     self._alloc_bins(int(1.5 * int(self.bin_total[None])) + 64)
             raise RunError("light: could not size the column bins")  # unreachable in practice
-        self.bin(x)
+        self.bin(x, base)
         self.compute_intensity_beer(x, cis, self.col_start, self.col_count, self.bin_tri, self.x0,
-                         self.column_width, self.ncols, float(intensity), 1.0 / float(depth))
+                         self.column_width, self.ncols, float(intensity), 1.0 / float(depth), base)
 
     # ---- steady Corbett-Warner march -------------------------------------------------
     @ti.func
@@ -471,10 +479,10 @@ class LightModel:
     @ti.kernel
     def compute_intensity_steady(self, x: ti.template(), col_start: ti.template(), col_count: ti.template(),
                       bin_tri: ti.template(), x0: float, w: float, ncols: ti.i32, u0: float,
-                      inv_d: float, I_s: float):
+                      inv_d: float, I_s: float, base: ti.i32):
         self.mixed_rays[None] = 0
         for n in range(self.node_count):
-            p = x[n]
+            p = x[base + n]
             k = self.node_column(p[0], x0, w, ncols)
             # path lengths below the node: all-active, all-inactive, mixed; per side
             s_act = ti.Vector([0.0, 0.0])
@@ -485,7 +493,7 @@ class LightModel:
                 i0, i1, i2 = self.tri_nodes[t, 0], self.tri_nodes[t, 1], self.tri_nodes[t, 2]
                 g3 = ti.Vector([self.node_active[i0], self.node_active[i1], self.node_active[i2]])
                 for side in ti.static(range(2)):
-                    c, y, W = self.ray_hits(x[i0], x[i1], x[i2], p[0], side)
+                    c, y, W = self.ray_hits(x[base + i0], x[base + i1], x[base + i2], p[0], side)
                     if c == 2:
                         length, glo, gtop, ylo = self.segment_below(y, W @ g3, p[1])
                         if length > 0.0:
@@ -513,14 +521,14 @@ class LightModel:
                         v = v0 - inact * inv_d
                 else:
                     ti.atomic_add(self.mixed_rays[None], 1)
-                    v = self.march_ordered(x, col_start, col_count, bin_tri, k, p, side, v0, inv_d)
+                    v = self.march_ordered(x, col_start, col_count, bin_tri, k, p, side, v0, inv_d, base)
                 u = ti.exp(v)
             self.node_intensity[n] = u * I_s
             self.node_cis_work[n] = self.node_active[n] * u / (1.0 + u)
 
     @ti.func
     def march_ordered(self, x: ti.template(), col_start: ti.template(), col_count: ti.template(),
-                      bin_tri: ti.template(), k, p, side, v0, inv_d):
+                      bin_tri: ti.template(), k, p, side, v0, inv_d, base):
         """Steady march through the crossings below node position p in height order (ties
         broken by triangle index), for rays through material of both kinds."""
         v = v0
@@ -539,9 +547,9 @@ class LightModel:
                 y = ti.Vector.zero(self.real, 2)
                 W = ti.Matrix.zero(self.real, 2, 3)
                 if side == 1:
-                    c, y, W = self.ray_hits(x[i0], x[i1], x[i2], p[0], 1)
+                    c, y, W = self.ray_hits(x[base + i0], x[base + i1], x[base + i2], p[0], 1)
                 else:
-                    c, y, W = self.ray_hits(x[i0], x[i1], x[i2], p[0], 0)
+                    c, y, W = self.ray_hits(x[base + i0], x[base + i1], x[base + i2], p[0], 0)
                 if c == 2:
                     length, glo, gtop, ylo = self.segment_below(y, W @ g3, p[1])
                     later = ylo > cur_y or (ylo == cur_y and t > cur_t)
@@ -554,62 +562,65 @@ class LightModel:
             cur_y, cur_t = best_y, best_t
         return v
 
-    def compute_steady(self, x, intensity: float, saturation: float, depth: float) -> None:
-        """Exact steady intensities (node_intensity) and cis fractions (node_cis_work)."""
-        self.bin(x)
+    def compute_steady(self, x, intensity: float, saturation: float, depth: float,
+                       base: int = 0) -> None:
+        """Exact steady intensities (node_intensity) and cis fractions (node_cis_work) of
+        configuration x (this mesh's node i at entry base + i)."""
+        self.bin(x, base)
         self.compute_intensity_steady(x, self.col_start, self.col_count, self.bin_tri, self.x0,
                            self.column_width, self.ncols, float(intensity) / float(saturation),
-                           1.0 / float(depth), float(saturation))
+                           1.0 / float(depth), float(saturation), base)
 
     # ---- isomerization ---------------------------------------------------------------
     @ti.func
-    def isomerization_body(self, cis: ti.template(), dt, to_steady, tau, inv_Is):
+    def isomerization_body(self, cis: ti.template(), dt, to_steady, tau, inv_Is, base):
         self.residual[None] = 0.0
         self.cis_max[None] = 0.0
         for n in range(self.node_count):
-            nt = 1.0 - cis[n]
+            nt = 1.0 - cis[base + n]
             u = self.node_intensity[n] * inv_Is * self.node_active[n]  # Gamma I tau
             n_inf = 1.0 / (1.0 + u)
             decay = 0.0
             if to_steady == 0:
                 decay = ti.exp(-(1.0 + u) * dt / tau)
             nn = ti.min(1.0, ti.max(0.0, n_inf + (nt - n_inf) * decay))
-            cis[n] = 1.0 - nn
+            cis[base + n] = 1.0 - nn
             # |dn_t/dt| tau, the steadiness measure
             ti.atomic_max(self.residual[None], ti.abs((1.0 - nn) - u * nn))
             ti.atomic_max(self.cis_max[None], 1.0 - nn)
 
     @ti.kernel
     def step_isomerization(self, cis: ti.template(), dt: float, to_steady: ti.i32, tau: float,
-                         inv_Is: float):
+                         inv_Is: float, base: ti.i32):
         if ti.static(self.serial):  # one task on a CPU (see beer_serial)
             ti.loop_config(serialize=True)
             for _ in range(1):
-                self.isomerization_body(cis, dt, to_steady, tau, inv_Is)
+                self.isomerization_body(cis, dt, to_steady, tau, inv_Is, base)
         else:
-            self.isomerization_body(cis, dt, to_steady, tau, inv_Is)
+            self.isomerization_body(cis, dt, to_steady, tau, inv_Is, base)
 
-    def isomerize(self, cis, dt: float | None, tau: float, saturation: float) -> None:
-        """Advance the cis field by dt physical seconds at the current node_intensity
-        (dt = None: jump to the steady state of that intensity)."""
+    def isomerize(self, cis, dt: float | None, tau: float, saturation: float, base: int = 0) -> None:
+        """Advance the cis field (this mesh's node i at entry base + i) by dt physical seconds
+        at the current node_intensity (dt = None: jump to the steady state of that intensity)."""
         self.step_isomerization(cis, 0.0 if dt is None else float(dt), 1 if dt is None else 0,
-                              float(tau), 1.0 / float(saturation))
+                              float(tau), 1.0 / float(saturation), base)
 
     # ---- normal incidence ------------------------------------------------------------
     @ti.kernel
-    def compute_straightened(self, x: ti.template(), out: ti.template(), gx: ti.i32, gy: ti.i32):
+    def compute_straightened(self, x: ti.template(), out: ti.template(), gx: ti.i32, gy: ti.i32,
+                             base: ti.i32):
         for i in range(gx):
             out[i] = ti.Vector([self.X_ref[i][0], 0.0])
             for j in range(1, gy):
                 a = i + gx * j
-                out[a] = out[a - gx] + ti.Vector([0.0, (x[a] - x[a - gx]).norm()])
+                out[a] = out[a - gx] + ti.Vector([0.0, (x[base + a] - x[base + a - gx]).norm()])
 
-    def straighten(self, x) -> None:
+    def straighten(self, x, base: int = 0) -> None:
         """x_work = the strip unbent: each grid column stood upright at its reference X with
         its current node-to-node lengths (light at normal incidence through the current
         thickness)."""
         gx, gy = self.mesh.grid_shape
-        self.compute_straightened(x, self.x_work, gx, gy)
+        self.compute_straightened(x, self.x_work, gx, gy, base)
 
     # ---- numpy conveniences (tests, tools) ---------------------------------------------
     def beer_at(self, positions, cis, intensity: float, depth: float) -> np.ndarray:
@@ -680,7 +691,7 @@ class LightDriver(CisDriver):
         self.model.residual[None] = FAR  # not steady before the first update
         self.t_end = 0.0  # physical time since the stage start reached by the updates
         self._dark_filled = False
-        self.settled = (not self.illumination.lit) and float(np.max(sim.engine.node_cis.to_numpy())) == 0.0
+        self.settled = (not self.illumination.lit) and float(np.max(sim.engine.cis())) == 0.0
 
     def before_chunk(self, t_stage: float, dt_chunk: float) -> None:
         mps = self.sim.mech_per_second
@@ -692,7 +703,7 @@ class LightDriver(CisDriver):
         if ill.lit and intensity > 0.0:
             if ill.ramps_width:
                 model.set_illumination(ill, tm)
-            model.compute_beer(eng.node_x, eng.node_cis, intensity, self.depth)
+            model.compute_beer(eng.pool.node_x, eng.pool.node_cis, intensity, self.depth, eng.node_base)
             self._dark_filled = False
         else:
             if self.settled:
@@ -700,10 +711,10 @@ class LightDriver(CisDriver):
             if not self._dark_filled:
                 model.node_intensity.fill(0.0)
                 self._dark_filled = True
-        model.isomerize(eng.node_cis, dt, self.tau, self.saturation)
+        model.isomerize(eng.pool.node_cis, dt, self.tau, self.saturation, eng.node_base)
         eng.compute_forces()
         if not ill.lit and float(model.cis_max[None]) < 1e-14:
-            eng.node_cis.fill(0.0)
+            eng.set_cis(0.0)
             eng.compute_forces()
             self.settled = True
 
@@ -800,14 +811,15 @@ def solve_steady(sim, illumination: masks.Illumination, incidence: str = "lab",
     kappa_floor = 0.01 / mesh.thickness
     history, prev, steps, converged = [], None, 0, False
     for it in range(max_iter):
-        old = eng.node_cis.to_numpy()
+        old = eng.cis()
         if intensity > 0.0:
             if incidence == "normal":
-                model.straighten(eng.node_x)
-                field = model.x_work
+                model.straighten(eng.pool.node_x, eng.node_base)
+                field, base = model.x_work, 0
             else:
-                field = eng.node_x
-            model.compute_steady(field, intensity, light.saturation_intensity, light.penetration_depth)
+                field, base = eng.pool.node_x, eng.node_base
+            model.compute_steady(field, intensity, light.saturation_intensity, light.penetration_depth,
+                                 base)
             new = model.node_cis_work.to_numpy()
         else:
             new = np.zeros_like(old)
@@ -837,7 +849,7 @@ def solve_steady(sim, illumination: masks.Illumination, incidence: str = "lab",
         prev = obs
     col = mesh.column(mesh.nx)
     x = eng.positions()
-    cis = eng.node_cis.to_numpy()
+    cis = eng.cis()
     depth_current = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(x[col], axis=0).T))])
     return {
         **{k: history[-1][k] for k in ("curvature", "curvature_current", "length_ratio", "thickness_ratio")},

@@ -60,21 +60,30 @@ class Trajectory:
     snap_stage: list = field(default_factory=list)
 
 
-class Simulation:
-    """A scene made runnable: mesh, engine, clocks and initial state."""
+def strip_model(scene):
+    """(mesh, material) of a scene's strip: what its Engine is built from."""
+    st, mat = scene.strip, scene.material
+    mesh = build_strip_mesh(st.length, st.thickness, scene.mesh.rows, aspect=scene.mesh.aspect)
+    material = MaterialParams(
+        shear_modulus=mat.shear_modulus, bulk_modulus=mat.bulk_modulus * scene.dynamics.bulk_scaling,
+        gent_jm=mat.gent_jm,
+        coupling=mat.coupling, density=mat.density, viscosity=mat.viscosity,
+        director_rad=np.deg2rad(st.director_deg))
+    return mesh, material
 
-    def __init__(self, scene, arch: str = "cpu"):
+
+class Simulation:
+    """A scene made runnable: mesh, engine, clocks and initial state.  `engine`: a strip of a
+    batched Engine to run on (see `batch`); by default the Simulation builds its own."""
+
+    def __init__(self, scene, arch: str = "cpu", engine=None):
         self.scene = scene
         backend.ensure(arch, scene.mesh.float_bits)
         st, mat = scene.strip, scene.material
-        self.mesh = build_strip_mesh(st.length, st.thickness, scene.mesh.rows,
-                                     aspect=scene.mesh.aspect)
-        self.material = MaterialParams(
-            shear_modulus=mat.shear_modulus, bulk_modulus=mat.bulk_modulus * scene.dynamics.bulk_scaling,
-            gent_jm=mat.gent_jm,
-            coupling=mat.coupling, density=mat.density, viscosity=mat.viscosity,
-            director_rad=np.deg2rad(st.director_deg))
-        self.engine = Engine(self.mesh, self.material, mass_scaling=scene.dynamics.mass_scaling)
+        self.mesh, self.material = strip_model(scene)
+        if engine is None:
+            engine = Engine(self.mesh, self.material, mass_scaling=scene.dynamics.mass_scaling)
+        self.engine = engine
         self.omega1 = first_bending_frequency(st.length, st.thickness, self.material,
                                               scene.dynamics.mass_scaling)
         self.engine.mass_damping[None] = 2.0 * scene.dynamics.mass_damping_ratio * self.omega1
@@ -138,7 +147,7 @@ class Simulation:
     # ---- observables ------------------------------------------------------------------
     def residual(self) -> float:
         """Largest force on a free node over mu * node spacing (a dimensionless stress imbalance)."""
-        f = self.engine.node_f.to_numpy()
+        f = self.engine.nodal_forces()
         f[self.engine.prescribed] = 0.0
         return float(np.max(np.hypot(f[:, 0], f[:, 1])) / self.stress_scale)
 
@@ -200,7 +209,7 @@ class Recorder:
             x = self.sim.engine.positions()
         tr.snap_time.append(self.sim.time)
         tr.snap_x.append(x.copy())
-        tr.snap_cis.append(self.sim.engine.node_cis.to_numpy())
+        tr.snap_cis.append(self.sim.engine.cis())
         tr.snap_stage.append(stage)
         if len(tr.snap_time) > self.max_snapshots:
             # thin: keep every other snapshot (always the newest), sample half as often
@@ -253,12 +262,26 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
     """Run every stage of the scene (from a checkpoint's state when `resume` is given);
     returns one report per stage.  Raises RunError on a blow-up, after restoring the last good
     state.  With `checkpoint_dir`, writes a checkpoint every output.checkpoint_steps steps."""
+    chunks = stage_chunks(sim, recorder, on_chunk, resume, checkpoint_dir)
+    try:
+        while True:
+            n, dt = next(chunks)
+            sim.engine.advance(n, dt)
+    except StopIteration as done:
+        return done.value
+
+
+def stage_chunks(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict | None = None,
+                 checkpoint_dir: Path | None = None):
+    """`run_stages` as a generator: it yields (steps, dt) where the engine must advance this
+    strip, and returns the stage reports.  A batch (`batch.run_batch`) advances many strips'
+    requests in the same launches; `run_stages` does one at a time."""
     scene, eng = sim.scene, sim.engine
     every = scene.output.checkpoint_steps
     if resume is None:
         first, reports = 0, []
         initial = eng.chunk_report()
-        eng.status[None] = initial["status"]  # a flag raised while laying the state: the first chunk acts on it
+        eng.raise_status(initial["status"])  # a flag raised while laying the state: the first chunk acts on it
         recorder.sample(0, initial, force_snapshot=True)
     else:
         first, reports = int(resume["stage_index"]), list(resume["meta"]["reports"])
@@ -283,7 +306,7 @@ def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict 
             eng.mark_good()  # before the light pass, so a retry redoes it from the same cis
             t_good = sim.time_mech
             driver.before_chunk(sim.time_mech - t0, n * sim.dt)
-            eng.advance(n, sim.dt)
+            yield n, sim.dt
             sim.time_mech += n * sim.dt
             sim.steps += n
             sim.chunks += 1
@@ -423,8 +446,7 @@ def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: boo
     out_dir = Path(out_dir)
     state = checkpoint.load(out_dir, scene) if resume else None
     if not resume:
-        _check_out_dir(out_dir, scene, force)
-        checkpoint.remove(out_dir)
+        prepare_out_dir(out_dir, scene, force)
     wall0 = time.perf_counter()
     sim = Simulation(scene, arch=arch)
     recorder = Recorder(sim, scene.output.snapshots)
@@ -438,7 +460,29 @@ def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: boo
         status, message = "interrupted", "interrupted by the user"
     finally:
         live.finish(sim, recorder)
-    summary = summarize(sim, recorder, reports, time.perf_counter() - wall0, status, message)
+    summary = finish_run(sim, recorder, live, reports, time.perf_counter() - wall0, status,
+                         message, out_dir, quiet)
+    if status == "failed":
+        raise RunError(f"{message} (last good state kept in {out_dir})")
+    if status == "interrupted":
+        raise KeyboardInterrupt
+    return summary
+
+
+def prepare_out_dir(out_dir: Path, scene, force: bool) -> None:
+    """Refuse a folder holding another run's results (unless force); drop a stale checkpoint."""
+    _check_out_dir(out_dir, scene, force)
+    checkpoint.remove(out_dir)
+
+
+def finish_run(sim: Simulation, recorder: Recorder, live: LiveOutput, reports: list[dict],
+               wall: float, status: str, message: str | None, out_dir: Path, quiet: bool,
+               extra: dict | None = None) -> dict:
+    """Summarize a run that has ended (any status), write its results and frames, and return
+    the summary (with `extra` fields added)."""
+    scene = sim.scene
+    summary = summarize(sim, recorder, reports, wall, status, message)
+    summary.update(extra or {})
     if live.renderer is not None:
         summary["render_ms_per_frame"] = float(np.mean(live.renderer.ms_per_frame)) if live.renderer.ms_per_frame else None
     write_results(out_dir, summary, recorder)
@@ -451,8 +495,4 @@ def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: boo
         print(f"{scene.name}: {summary['final_state']} (from {summary['initial_state']}), "
               f"snapped={summary['snapped']}, mid-span {summary['mid_deflection_um']:.2f} um, "
               f"{sim.steps} steps in {summary['wall_s']:.1f} s -> {out_dir}", file=sys.stderr)
-    if status == "failed":
-        raise RunError(f"{message} (last good state kept in {out_dir})")
-    if status == "interrupted":
-        raise KeyboardInterrupt
     return summary

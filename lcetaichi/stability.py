@@ -20,7 +20,7 @@ from .engine import Engine
 def max_frequency(engine: Engine, relative_step: float = 1e-6) -> float:
     """omega_max [rad/s] of the engine linearised at its current positions (free nodes only)."""
     x0 = engine.positions()
-    v0 = engine.node_v.to_numpy()
+    v0 = engine.velocities()
     free = np.ones(engine.node_count, dtype=bool)
     free[engine.prescribed] = False
     m = np.repeat(engine.mass, 2).reshape(-1, 2)

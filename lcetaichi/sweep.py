@@ -548,6 +548,59 @@ def _run_point(scene_path: str, overrides: dict, out_dir: str, preset: str | Non
     return row
 
 
+def run_points(points: Sequence[Mapping[str, Any]]) -> list[dict]:
+    """Run several grid points (each a dict of `run_point`'s arguments) as batches: points
+    whose strips can share an Engine (`batch.batch_key`) are advanced by the same launches.
+    Returns their rows in order; a row's wall_s is its share of its batch's time.  No
+    checkpoints: a killed batch is rerun whole.  Picklable, like run_point."""
+    return _on_taichi_thread(_run_points, [dict(p) for p in points])
+
+
+def _run_points(points: list[dict]) -> list[dict]:
+    from lcetaichi.batch import group_scenes, run_batch
+    from lcetaichi.scene import load_scene
+
+    rows: list[dict | None] = [None] * len(points)
+    scenes, where = [], []
+    for i, p in enumerate(points):
+        try:
+            scene = load_scene(p["scene_path"], _base_overrides(p.get("preset"), p.get("render", False),
+                                                               p.get("sets", ()))
+                               + [f"{k}={toml_value(v)}" for k, v in p["overrides"].items()])
+        except Exception:  # run_point records the reason
+            rows[i] = _run_point(str(p["scene_path"]), dict(p["overrides"]), str(p["out_dir"]),
+                                 p.get("preset"), tuple(p.get("sets", ())), p.get("arch", "cpu"),
+                                 p.get("render", False), False)
+            continue
+        scenes.append(scene)
+        where.append(i)
+    for group in group_scenes(scenes, len(scenes) or 1):
+        members = [where[g] for g in group]
+        t0 = time.perf_counter()
+        try:
+            summaries = run_batch([scenes[g] for g in group],
+                                  [Path(points[i]["out_dir"]) for i in members],
+                                  arch=points[members[0]].get("arch", "cpu"), force=True, quiet=True)
+            error = None
+        except Exception as e:  # the batch could not start: every point in it failed
+            summaries, error = [None] * len(group), _one_line(e)
+        share = (time.perf_counter() - t0) / len(group)
+        for g, i, summary in zip(group, members, summaries):
+            row = _empty_row(points[i]["overrides"])
+            row.update(_light_columns(scenes[g].raw, points[i]["overrides"]))
+            for name in _OUTCOME:
+                row[name] = None if summary is None else summary.get(name)
+            if summary is not None and summary.get("status") == "completed":
+                row["status"] = "completed"
+            else:
+                row["status"] = "failed"
+                row["error"] = error or (summary.get("message")
+                                         or f"the run ended with status {summary.get('status')!r}")
+            row["wall_s"] = share
+            rows[i] = row
+    return rows
+
+
 def _checkpoint_matches(out: Path, scene) -> bool:
     from lcetaichi import checkpoint
 
@@ -758,11 +811,14 @@ def write_definition(out_dir: str | Path, defn: SweepDefinition) -> None:
 
 def run_sweep(defn: SweepDefinition, out_dir: str | Path, *, workers: int | None = None,
               scheduler: Any = None, resume: bool = False, retry_failed: bool = False,
-              force: bool = False, progress: bool = True, threads: int | None = None) -> dict:
+              force: bool = False, progress: bool = True, threads: int | None = None,
+              batch: int = 1) -> dict:
     """Run every point of ``defn`` not yet in ``out_dir``'s table; returns a summary
     (counts, ``rows`` sorted by index).  Local worker processes (``workers``, default: the
     cores; ``threads``: Taichi CPU threads per worker, default cores // workers) unless
-    ``scheduler`` (a Dask scheduler address, or anything ``distributed.Client`` accepts)."""
+    ``scheduler`` (a Dask scheduler address, or anything ``distributed.Client`` accepts).
+    ``batch`` > 1: each worker task runs up to that many consecutive points as one batch
+    (`run_points`)."""
     from lcetaichi import output
 
     out = Path(out_dir)
@@ -783,10 +839,13 @@ def run_sweep(defn: SweepDefinition, out_dir: str | Path, *, workers: int | None
                            out_dir=str((out / p.folder).resolve()), preset=defn.preset,
                            sets=list(defn.sets), arch=defn.arch, render=defn.render,
                            resume=resume)) for p in todo]
+    size = max(1, int(batch))
+    groups = [tasks[k:k + size] for k in range(0, len(tasks), size)]
     base_light = _light_columns(defn.base_scene, {}, defn.keys)
     if progress:
         where = (f"Dask cluster {scheduler}" if scheduler is not None else
-                 f"{max(1, min(workers or _cores(), len(tasks)))} local worker process(es)")
+                 f"{max(1, min(workers or _cores(), len(groups)))} local worker process(es)"
+                 + (f", batches of {size}" if size > 1 else ""))
         print(f"sweep {defn.name}: {defn.size} points ({' x '.join(str(len(a.values)) for a in defn.axes)}) "
               f"of {defn.scene.name}{f' at preset {defn.preset}' if defn.preset else ''}, "
               f"{len(tasks)} to run on {where} -> {out}", file=sys.stderr, flush=True)
@@ -814,9 +873,9 @@ def run_sweep(defn: SweepDefinition, out_dir: str | Path, *, workers: int | None
         if not tasks:
             pass
         elif scheduler is not None:
-            _run_dask(tasks, scheduler, on_row)
+            _run_dask(groups, scheduler, on_row)
         else:
-            _run_local(tasks, workers, threads, on_row)
+            _run_local(groups, workers, threads, on_row)
     finally:
         bar.close()
         write_json_table()
@@ -852,53 +911,68 @@ def _init_local_worker(threads: int | None, parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="lcetaichi-parent-watch").start()
 
 
-def _run_local(tasks: list[_Task], workers: int | None, threads: int | None,
+def _submit(submit: Callable, group: list[_Task], **kw):
+    """Submit a group of tasks: one point as run_point, more as one run_points batch."""
+    if len(group) == 1:
+        k = dict(group[0].kwargs)
+        return submit(run_point, k.pop("scene_path"), k.pop("overrides"), k.pop("out_dir"),
+                      k.pop("preset"), **k, **kw)
+    return submit(run_points, [t.kwargs for t in group], **kw)
+
+
+def _group_rows(group: list[_Task], result) -> list[tuple[_Task, dict]]:
+    return list(zip(group, [result] if len(group) == 1 else result))
+
+
+def _run_local(groups: list[list[_Task]], workers: int | None, threads: int | None,
                on_row: Callable[[_Task, dict], None]) -> None:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    workers = max(1, min(workers or _cores(), len(tasks)))
+    workers = max(1, min(workers or _cores(), len(groups)))
     threads = threads or max(1, _cores() // workers)
-    queue, attempts = deque(tasks), Counter()
+    queue, attempts = deque(groups), Counter()
     context = multiprocessing.get_context("spawn")  # Taichi is not fork-safe
     while queue:
-        crashed: list[_Task] = []
+        crashed: list[list[_Task]] = []
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                    initializer=_init_local_worker, initargs=(threads, os.getpid()))
         running: dict = {}
         try:
             while running or (queue and not crashed):
                 while queue and not crashed and len(running) < workers:
-                    task = queue.popleft()
-                    running[pool.submit(run_point, **task.kwargs)] = task
+                    group = queue.popleft()
+                    running[_submit(pool.submit, group)] = group
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
                 for fut in done:
-                    task = running.pop(fut)
+                    group = running.pop(fut)
                     try:
-                        row = fut.result()
+                        pairs = _group_rows(group, fut.result())
                     except BrokenProcessPool:
-                        crashed.append(task)
+                        crashed.append(group)
                         continue
                     except Exception as e:  # e.g. a worker that could not start
-                        row = task.failed(_one_line(e))
-                    on_row(task, row)
+                        pairs = [(task, task.failed(_one_line(e))) for task in group]
+                    for task, row in pairs:
+                        on_row(task, row)
         except BaseException:
             for proc in list(getattr(pool, "_processes", {}).values()):
                 proc.terminate()  # a point in flight keeps its folder (and checkpoint)
             pool.shutdown(wait=False, cancel_futures=True)
             raise
         pool.shutdown(wait=True)
-        for task in crashed:
-            attempts[task.point.index] += 1
-            if attempts[task.point.index] >= MAX_ATTEMPTS:
-                on_row(task, task.failed(f"the worker process died {MAX_ATTEMPTS} times while "
-                                         f"running this point (crash or out of memory)"))
+        for group in crashed:
+            attempts[group[0].point.index] += 1
+            if attempts[group[0].point.index] >= MAX_ATTEMPTS:
+                for task in group:
+                    on_row(task, task.failed(f"the worker process died {MAX_ATTEMPTS} times while "
+                                             f"running this point (crash or out of memory)"))
             else:
-                queue.append(task)
+                queue.append(group)
 
 
-def _run_dask(tasks: list[_Task], scheduler: Any, on_row: Callable[[_Task, dict], None]) -> None:
+def _run_dask(groups: list[list[_Task]], scheduler: Any, on_row: Callable[[_Task, dict], None]) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -910,20 +984,19 @@ def _run_dask(tasks: list[_Task], scheduler: Any, on_row: Callable[[_Task, dict]
     token = f"{os.getpid()}-{time.time_ns()}"
     futures: dict = {}
     try:
-        for task in tasks:
-            kw = dict(task.kwargs)
-            fut = client.submit(run_point, kw.pop("scene_path"), kw.pop("overrides"),
-                                kw.pop("out_dir"), kw.pop("preset"), **kw,
-                                key=f"lcetaichi-point-{token}-{task.point.index}", pure=False,
-                                priority=-task.point.index)
-            futures[fut] = task
+        for group in groups:
+            first = group[0].point.index
+            fut = _submit(client.submit, group, key=f"lcetaichi-point-{token}-{first}", pure=False,
+                          priority=-first)
+            futures[fut] = group
         for fut in as_completed(list(futures)):
-            task = futures[fut]
+            group = futures[fut]
             try:
-                row = fut.result()
+                pairs = _group_rows(group, fut.result())
             except Exception as e:  # a worker died (KilledWorker), a task could not run...
-                row = task.failed(_one_line(e))
-            on_row(task, row)
+                pairs = [(task, task.failed(_one_line(e))) for task in group]
+            for task, row in pairs:
+                on_row(task, row)
     except BaseException:
         client.cancel(list(futures))
         raise
@@ -1109,7 +1182,7 @@ USAGE = ("lcetaichi sweep SCENE [--grid KEY=A:B:N | KEY=v1,v2,...]... [--preset 
          "[--set KEY=VALUE]... [--workers N | --scheduler ADDRESS] [--out DIR] [--resume] "
          "[--force]\n       lcetaichi sweep plot DIR [--analytic] [--out DIR]")
 
-_RUN_ONLY = ("grid", "set", "preset", "workers", "threads", "scheduler", "resume", "retry_failed",
+_RUN_ONLY = ("grid", "set", "preset", "workers", "batch", "threads", "scheduler", "resume", "retry_failed",
              "force", "render")
 
 
@@ -1126,13 +1199,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                          "workers run the points")
     if args.workers is not None and args.workers < 1:
         raise SweepError("--workers must be >= 1")
+    if args.batch is not None and args.batch < 1:
+        raise SweepError("--batch must be >= 1")
     defn = load_definition(args.target, args.grid, args.preset, args.set,
                            render=True if args.render else None, arch=args.arch)
     out = Path(args.out) if args.out else DEFAULT_ROOT / defn.name
     try:
         summary = run_sweep(defn, out, workers=args.workers, scheduler=args.scheduler,
                             resume=args.resume, retry_failed=args.retry_failed, force=args.force,
-                            progress=not args.quiet, threads=args.threads)
+                            progress=not args.quiet, threads=args.threads, batch=args.batch or 1)
     except KeyboardInterrupt:
         print(f"sweep {defn.name}: interrupted; the finished points are in {out / RESULTS_CSV} "
               f"(add --resume to run the rest)", file=sys.stderr)
@@ -1175,6 +1250,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                    help="a fixed override for every point (after the preset)")
     p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: cores)")
+    p.add_argument("--batch", type=int, metavar="N",
+                   help="run up to N points at a time as one batch: their strips share one "
+                        "engine and its launches (default 1; no checkpoints in a batch)")
     p.add_argument("--threads", type=int, metavar="N",
                    help="Taichi CPU threads per local worker (default: cores // workers)")
     p.add_argument("--scheduler", metavar="ADDRESS",
