@@ -68,6 +68,9 @@ class _Strip:
             self.reports, self.request, self.status = done.value, None, "completed"
         except RunError as err:
             self.request, self.status, self.message = None, "failed", str(err)
+        except Exception as err:  # anything else fails this strip, not the batch
+            self.request, self.status = None, "failed"
+            self.message = f"{type(err).__name__}: {err}"
 
 
 def run_batch(scenes, out_dirs, arch: str = "cpu", force: bool = False,
