@@ -5,8 +5,11 @@
 
   process per point  one `lcetaichi run` process per point (start, Taichi init, compile, run);
   one worker         `lcetaichi sweep --workers 1`: one process runs the points one by one;
-  batch              `lcetaichi sweep --workers 1 --batch N`: one process, all N strips in one
-                     Engine, advanced by the same launches.
+  two workers        `lcetaichi sweep --workers 2`: two processes, one thread each;
+  batch, 1 thread    `lcetaichi sweep --workers 1 --threads 1 --batch N`: one process, all N
+                     strips in one Engine, advanced by the same launches;
+  batch, 2 threads   the same with 2 Taichi threads: the launch advances strips in parallel.
+`--modes` picks some (comma-separated, by these names).
 
 The row is the aperture diagram's (scenes/sweep-aperture.toml) at one intensity: the widths
 vary, so the strips snap or not and finish at different times.  Modes take turns within each
@@ -48,9 +51,11 @@ def per_process(out: Path, preset: str, intensity: float, widths: list[float]) -
     return rows
 
 
-def sweep(out: Path, preset: str, intensity: float, widths: list[float], batch: int) -> list[dict]:
+def sweep(out: Path, preset: str, intensity: float, widths: list[float], batch: int,
+          workers: int = 1, threads: int | None = None) -> list[dict]:
     _lcetaichi("sweep", str(SCENE), "--preset", preset, "--out", str(out), "--force", "--quiet",
-               "--workers", "1", "--batch", str(batch),
+               "--workers", str(workers), "--batch", str(batch),
+               *(["--threads", str(threads)] if threads else []),
                "--set", f"stages.1.intensity_mW_cm2={intensity}",
                "--grid", "stages.1.width_um=" + ",".join(f"{w:g}" for w in widths))
     table = json.loads((out / "results.json").read_text())
@@ -69,14 +74,24 @@ def main(argv=None) -> int:
     ap.add_argument("--intensity", type=float, default=52.9, help="mW/cm^2")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--out", default="runs/batch")
+    ap.add_argument("--modes", default="", help="comma-separated mode names (default: all)")
     args = ap.parse_args(argv)
     widths = _values(args.widths)
     out = Path(args.out)
+    B = len(widths)
     modes = {
         "process per point": lambda d: per_process(d, args.preset, args.intensity, widths),
         "one worker": lambda d: sweep(d, args.preset, args.intensity, widths, 1),
-        f"batch of {len(widths)}": lambda d: sweep(d, args.preset, args.intensity, widths, len(widths)),
+        "two workers": lambda d: sweep(d, args.preset, args.intensity, widths, 1, workers=2, threads=1),
+        "batch, 1 thread": lambda d: sweep(d, args.preset, args.intensity, widths, B, threads=1),
+        "batch, 2 threads": lambda d: sweep(d, args.preset, args.intensity, widths, B, threads=2),
     }
+    if args.modes:
+        wanted = [m.strip() for m in args.modes.split(",")]
+        unknown = [m for m in wanted if m not in modes]
+        if unknown:
+            ap.error(f"unknown mode(s) {unknown}; modes: {', '.join(modes)}")
+        modes = {m: modes[m] for m in wanted}
     walls = {m: [] for m in modes}
     outcomes = {}
     for r in range(args.repeats):
@@ -88,21 +103,21 @@ def main(argv=None) -> int:
             print(f"repeat {r}: {m}: {walls[m][-1]:.1f} s", file=sys.stderr, flush=True)
     first = next(iter(outcomes.values()))
     same = all(o == first for o in outcomes.values())
-    base = statistics.median(walls["process per point"])
+    base = statistics.median(walls[next(iter(modes))])
     table = []
     for m in modes:
         med = statistics.median(walls[m])
         table.append({"mode": m, "wall_s": walls[m], "median_wall_s": med,
-                      "points_per_hour": 3600.0 * len(widths) / med, "vs_process_per_point": base / med})
+                      "points_per_hour": 3600.0 * len(widths) / med, "vs_first_mode": base / med})
     result = {"preset": args.preset, "intensity_mW_cm2": args.intensity, "widths_um": widths,
               "repeats": args.repeats, "same_outcomes": same, "outcomes": first, "modes": table}
     out.mkdir(parents=True, exist_ok=True)
     (out / "batch.json").write_text(json.dumps(result, indent=2))
-    print("| mode | median wall s | points/hour | vs process per point |")
+    print(f"| mode | median wall s | points/hour | vs {next(iter(modes))} |")
     print("|---|---:|---:|---:|")
     for row in table:
         print(f"| {row['mode']} | {row['median_wall_s']:.1f} | {row['points_per_hour']:.0f} | "
-              f"{row['vs_process_per_point']:.2f}x |")
+              f"{row['vs_first_mode']:.2f}x |")
     print(f"same outcome, snap time and steps per point in every mode: {same}")
     return 0 if same else 1
 
