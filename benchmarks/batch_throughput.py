@@ -6,9 +6,10 @@
   process per point  one `lcetaichi run` process per point (start, Taichi init, compile, run);
   one worker         `lcetaichi sweep --workers 1`: one process runs the points one by one;
   two workers        `lcetaichi sweep --workers 2`: two processes, one thread each;
-  batch 1 thread     `lcetaichi sweep --workers 1 --threads 1 --batch N`: one process, all N
-                     strips in one Engine, advanced by the same launches;
-  batch 2 threads    the same with 2 Taichi threads: the launch advances strips in parallel.
+  batch              `lcetaichi sweep --workers 1 --batch N`: one process, all N strips in one
+                     Engine, advanced by the same launches;
+  two batches        `lcetaichi sweep --workers 2 --threads 1 --batch ceil(N/2)`: one batch per
+                     vCPU.
 `--modes` picks some (comma-separated, by these names).
 
 The row is the aperture diagram's (scenes/sweep-aperture.toml) at one intensity: the widths
@@ -83,8 +84,9 @@ def main(argv=None) -> int:
         "process per point": lambda d: per_process(d, args.preset, args.intensity, widths),
         "one worker": lambda d: sweep(d, args.preset, args.intensity, widths, 1),
         "two workers": lambda d: sweep(d, args.preset, args.intensity, widths, 1, workers=2, threads=1),
-        "batch 1 thread": lambda d: sweep(d, args.preset, args.intensity, widths, B, threads=1),
-        "batch 2 threads": lambda d: sweep(d, args.preset, args.intensity, widths, B, threads=2),
+        "batch": lambda d: sweep(d, args.preset, args.intensity, widths, B),
+        "two batches": lambda d: sweep(d, args.preset, args.intensity, widths, (B + 1) // 2,
+                                       workers=2, threads=1),
     }
     if args.modes:
         wanted = [m.strip() for m in args.modes.split(",")]

@@ -9,12 +9,25 @@
 #    one batch of 8 strips, and 2 of its points one at a time, for points per hour;
 # 3. the same 2 points on the CPU, as the baseline measured on the same machine.
 # Every step writes into OUT_DIR; a step that fails does not stop the others.
+#
+# The device image (Python 3.12) has numpy, scipy, imageio, matplotlib, rich and colorama but
+# not Taichi: carry it as wheels (59 MB with the 2 MB tree, under the 64 MiB limit).  Here:
+#   echo /.whl/ >> .git/info/exclude
+#   python3 -m pip download --no-deps --only-binary=:all: --python-version 3.12 \
+#     --implementation cp --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
+#     --platform manylinux2014_x86_64 -d .whl taichi==1.7.4 dill
+# then run(command="PYTHONUNBUFFERED=1 bash benchmarks/gpu_check.sh $OUT", carry=[".whl"],
+# timeout_s=600).  Without .whl the script uses whatever Taichi the machine has.
 set -u
 OUT=${1:?usage: gpu_check.sh OUT_DIR}
 mkdir -p "$OUT"
 PY=${PYTHON:-python3}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
-$PY -m pip install -q . > "$OUT/install.log" 2>&1 || echo "install failed" >> "$OUT/install.log"
+if ls .whl/*.whl > /dev/null 2>&1; then
+  $PY -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site \
+    .whl/*.whl > "$OUT/install.log" 2>&1 || echo "wheel install failed" >> "$OUT/install.log"
+fi
+export PYTHONPATH="$PWD:/tmp/site${PYTHONPATH:+:$PYTHONPATH}"  # the package from this tree
 ROW="stages.1.width_um=100,171,243,314,386,457,529,600"
 FIXED=(--set stages.1.intensity_mW_cm2=52.9)
 timed() {  # name, command...: wall seconds into OUT/times.txt

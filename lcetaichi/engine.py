@@ -600,34 +600,28 @@ class Engine(StripAccess):
         self.report[b, 8] = ti.cast(self.status[b], self.real)
         self.status[b] = 0
 
-    @ti.func
-    def advance_strip(self, b):
-        """strip_steps[b] leapfrog steps of strip_dt[b] for strip b, serially."""
-        N, E = self.node_count, self.elem_count
-        dt = self.strip_dt[b]
-        decay = ti.exp(-self.mass_damping[None] * dt)
-        dissipated = 0.0
-        for step in range(self.strip_steps[b]):
-            for i in range(b * N, b * N + N):
-                self.kick_drift(i, dt)
-            for e in range(b * E, b * E + E):
-                w_el, w_nem, w_visc = self.element_forces(e, False)
-                if ti.static(self.viscous):
-                    dissipated += dt * w_visc
-            for i in range(b * N, b * N + N):
-                dissipated += self.kick_damp(i, dt, decay)
-        self.energy_dissipated[b] += dissipated
-
     @ti.kernel
     def advance_serial(self):
-        """Every strip's steps (strip_steps[b] of strip_dt[b]) in one launch, each strip's loops
-        serialised (fastest on a CPU core), in a parallel loop over the strips: a batch's strips
-        go to the CPU's threads (each strip's sums keep their order, so the results do not
-        depend on the thread count, and one strip runs the same code alone as in a batch).
-        No energies: summing them costs 30 % of a step (chunk_report computes them once)."""
-        ti.loop_config(block_dim=1)  # one strip per thread at a time
-        for b in range(self.strips):
-            self.advance_strip(b)
+        """strip_steps[b] leapfrog steps of strip_dt[b] for every strip b, in one launch with
+        the loops serialised (fastest on one CPU core).  No energies: summing them costs 30 %
+        of a step (chunk_report computes them once)."""
+        N, E = self.node_count, self.elem_count
+        ti.loop_config(serialize=True)
+        for _ in range(1):  # one serial block (one task)
+            for b in range(self.strips):
+                dt = self.strip_dt[b]
+                decay = ti.exp(-self.mass_damping[None] * dt)
+                dissipated = 0.0
+                for step in range(self.strip_steps[b]):
+                    for i in range(b * N, b * N + N):
+                        self.kick_drift(i, dt)
+                    for e in range(b * E, b * E + E):
+                        w_el, w_nem, w_visc = self.element_forces(e, False)
+                        if ti.static(self.viscous):
+                            dissipated += dt * w_visc
+                    for i in range(b * N, b * N + N):
+                        dissipated += self.kick_damp(i, dt, decay)
+                self.energy_dissipated[b] += dissipated
 
     @ti.kernel
     def keep_good(self, b: ti.i32):
