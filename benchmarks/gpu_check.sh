@@ -8,7 +8,9 @@
 # 2. one row of the aperture diagram (8 widths at 52.9 mW/cm^2, draft preset) on the GPU as
 #    one batch of 8 strips, and 2 of its points one at a time, for points per hour;
 # 3. the same 2 points on the CPU, as the baseline measured on the same machine.
-# Every step writes into OUT_DIR; a step that fails does not stop the others.
+# A step that fails does not stop the others.  The runs go to $WORK (default /tmp/gpu_check);
+# OUT_DIR gets 8 files (the device tool brings back at most 8): times.txt, gpu.txt, bench.json,
+# bench.txt, the three sweeps' results as CSV, and logs.txt (the tail of every step's log).
 #
 # The device image (Python 3.12) has numpy, scipy, imageio, matplotlib, rich and colorama but
 # not Taichi: carry it as wheels (59 MB with the 2 MB tree, under the 64 MiB limit).  Here:
@@ -20,12 +22,13 @@
 # timeout_s=600).  Without .whl the script uses whatever Taichi the machine has.
 set -u
 OUT=${1:?usage: gpu_check.sh OUT_DIR}
-mkdir -p "$OUT"
+WORK=${WORK:-/tmp/gpu_check}
+mkdir -p "$OUT" "$WORK"
 PY=${PYTHON:-python3}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
 if ls .whl/*.whl > /dev/null 2>&1; then
   $PY -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site \
-    .whl/*.whl > "$OUT/install.log" 2>&1 || echo "wheel install failed" >> "$OUT/install.log"
+    .whl/*.whl > "$WORK/install.log" 2>&1 || echo "wheel install failed" >> "$WORK/install.log"
 fi
 export PYTHONPATH="$PWD:/tmp/site${PYTHONPATH:+:$PYTHONPATH}"  # the package from this tree
 ROW="stages.1.width_um=100,171,243,314,386,457,529,600"
@@ -33,14 +36,19 @@ FIXED=(--set stages.1.intensity_mW_cm2=52.9)
 timed() {  # name, command...: wall seconds into OUT/times.txt
   local name=$1; shift
   local t0=$SECONDS
-  "$@" > "$OUT/$name.log" 2>&1; local rc=$?
+  "$@" > "$WORK/$name.log" 2>&1; local rc=$?
   echo "$name rc=$rc wall_s=$((SECONDS - t0))" | tee -a "$OUT/times.txt"
 }
-timed bench-gpu $PY -m lcetaichi bench --arch gpu --rows 4,8,16 --float 64,32 --repeats 3 --out "$OUT/bench-gpu"
+timed bench-gpu $PY -m lcetaichi bench --arch gpu --rows 4,8,16 --float 64,32 --repeats 3 --out "$WORK/bench-gpu"
 timed sweep-gpu-batch8 $PY -m lcetaichi sweep scenes/aperture-300um-45mW.toml --preset draft --arch gpu \
-  --workers 1 --batch 8 --quiet --force --out "$OUT/sweep-gpu-batch8" "${FIXED[@]}" --grid "$ROW"
+  --workers 1 --batch 8 --quiet --force --out "$WORK/sweep-gpu-batch8" "${FIXED[@]}" --grid "$ROW"
 timed sweep-gpu-single2 $PY -m lcetaichi sweep scenes/aperture-300um-45mW.toml --preset draft --arch gpu \
-  --workers 1 --quiet --force --out "$OUT/sweep-gpu-single2" "${FIXED[@]}" --grid "stages.1.width_um=100,314"
+  --workers 1 --quiet --force --out "$WORK/sweep-gpu-single2" "${FIXED[@]}" --grid "stages.1.width_um=100,314"
 timed sweep-cpu-single2 $PY -m lcetaichi sweep scenes/aperture-300um-45mW.toml --preset draft \
-  --workers 1 --quiet --force --out "$OUT/sweep-cpu-single2" "${FIXED[@]}" --grid "stages.1.width_um=100,314"
+  --workers 1 --quiet --force --out "$WORK/sweep-cpu-single2" "${FIXED[@]}" --grid "stages.1.width_um=100,314"
+cp "$WORK/bench-gpu/bench.json" "$WORK/bench-gpu/bench.txt" "$OUT/" 2>/dev/null
+for name in sweep-gpu-batch8 sweep-gpu-single2 sweep-cpu-single2; do
+  cp "$WORK/$name/results.csv" "$OUT/$name.csv" 2>/dev/null
+done
+for f in "$WORK"/*.log; do echo "== $f"; tail -n 20 "$f"; done > "$OUT/logs.txt" 2>&1
 cat "$OUT/times.txt"
