@@ -28,10 +28,10 @@ from .runner import (LiveOutput, Recorder, Simulation, finish_run, prepare_out_d
 
 def batch_key(scene) -> tuple:
     """What must be equal for two scenes to share an Engine."""
-    mesh, material = strip_model(scene)
+    _, material = strip_model(scene)  # the material as the engine sees it (bulk scaling applied)
     return (scene.strip.length, scene.strip.thickness, scene.mesh.rows, scene.mesh.aspect,
             scene.mesh.float_bits, material, scene.dynamics.mass_scaling,
-            scene.dynamics.mass_damping_ratio, mesh.node_count)
+            scene.dynamics.mass_damping_ratio)
 
 
 def group_scenes(scenes, size: int) -> list[list[int]]:

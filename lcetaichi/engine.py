@@ -18,6 +18,7 @@ and per element, as a mean dilatation Jbar = (1/A) int J dA (Q9/P0, no volumetri
 
 
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -317,6 +318,7 @@ class Engine(StripAccess):
         # what the next advance does to each strip: steps and time step [s]
         self.strip_steps = ti.field(ti.i32, shape=S)
         self.strip_dt = ti.field(real, shape=S)
+        self.strip_decay = ti.field(real, shape=S)  # exp(-gamma dt): the parallel path's damping
         self.elem_area = ti.field(real, shape=())  # reference element area [m^2] (uniform mesh)
         # End-of-chunk report (REPORT_KEYS), filled by the launch that ran the chunk, so the
         # runner reads one small array per chunk instead of launching a kernel per quantity.
@@ -365,6 +367,7 @@ class Engine(StripAccess):
         self.energy_dissipated.fill(0.0)
         self.strip_steps.fill(0)
         self.strip_dt.fill(0.0)
+        self.strip_decay.fill(1.0)
 
     def strip(self, b: int) -> StripAccess:
         """Strip b (0 is the Engine itself)."""
@@ -666,7 +669,7 @@ class Engine(StripAccess):
                 for k in range(self.node_slot_start[i], self.node_slot_start[i + 1]):
                     f += self.elem_f[self.node_slot[k]]
                 self.node_f[i] = f
-                self.energy_dissipated[b] += self.kick_damp(i, dt, ti.exp(-self.mass_damping[None] * dt))
+                self.energy_dissipated[b] += self.kick_damp(i, dt, self.strip_decay[b])
 
     @ti.kernel
     def check_finite(self, b: ti.i32):
@@ -690,5 +693,8 @@ class Engine(StripAccess):
         if serial:
             self.advance_serial()
         else:
+            gamma = float(self.mass_damping[None])
+            for b, (n, dt) in work.items():  # once per advance, not per node and step
+                self.strip_decay[b] = math.exp(-gamma * float(dt))
             for step in range(most):
                 self.step_parallel(step)

@@ -519,31 +519,46 @@ def run_point(scene_path: str | Path, overrides: Mapping[str, Any], out_dir: str
                              tuple(sets), arch, render, resume)
 
 
+def _point_scene(scene_path: str, overrides: Mapping[str, Any], preset: str | None,
+                 sets: Sequence[str], render: bool):
+    """The scene of one grid point: the preset and base settings, the fixed sets, then the point."""
+    from lcetaichi.scene import load_scene
+
+    return load_scene(scene_path, _base_overrides(preset, render, sets)
+                      + [f"{k}={toml_value(v)}" for k, v in overrides.items()])
+
+
+def _point_row(overrides: Mapping[str, Any], raw: Mapping | None, summary: dict | None,
+               error: str | None = None) -> dict:
+    """A point's row from its run's summary (None: the run did not happen, see `error`)."""
+    row = _empty_row(overrides)
+    row.update(_light_columns(raw, overrides))
+    for name in _OUTCOME:
+        row[name] = None if summary is None else summary.get(name)
+    if summary is not None and summary.get("status") == "completed":
+        row["status"] = "completed"
+    else:
+        row["status"] = "failed"
+        row["error"] = error or summary.get("message") or \
+            f"the run ended with status {summary.get('status')!r}"
+    return row
+
+
 def _run_point(scene_path: str, overrides: dict, out_dir: str, preset: str | None,
                sets: tuple, arch: str, render: bool, resume: bool) -> dict:
     t0 = time.perf_counter()
-    row = _empty_row(overrides)
-    row.update(_light_columns(None, overrides))
+    raw = None
     try:
-        from lcetaichi.scene import load_scene
-
-        scene = load_scene(scene_path, _base_overrides(preset, render, sets)
-                           + [f"{k}={toml_value(v)}" for k, v in overrides.items()])
-        row.update(_light_columns(scene.raw, overrides))
+        scene = _point_scene(scene_path, overrides, preset, sets, render)
+        raw = scene.raw
         from lcetaichi.runner import run_scene
 
         out = Path(out_dir)
         summary = run_scene(scene, out, arch=arch, force=True, quiet=True,
                             resume=resume and _checkpoint_matches(out, scene))
-        for name in _OUTCOME:
-            row[name] = summary.get(name)
-        row["status"] = "completed" if summary.get("status") == "completed" else "failed"
-        if row["status"] == "failed":
-            row["error"] = f"the run ended with status {summary.get('status')!r}"
+        row = _point_row(overrides, raw, summary)
     except Exception as e:  # a failed point is recorded, never raised
-        for name in _OUTCOME:
-            row[name] = None
-        row["status"], row["error"] = "failed", _one_line(e)
+        row = _point_row(overrides, raw, None, _one_line(e))
     row["wall_s"] = time.perf_counter() - t0
     return row
 
@@ -558,22 +573,18 @@ def run_points(points: Sequence[Mapping[str, Any]]) -> list[dict]:
 
 def _run_points(points: list[dict]) -> list[dict]:
     from lcetaichi.batch import group_scenes, run_batch
-    from lcetaichi.scene import load_scene
 
     rows: list[dict | None] = [None] * len(points)
     scenes, where = [], []
     for i, p in enumerate(points):
+        t0 = time.perf_counter()
         try:
-            scene = load_scene(p["scene_path"], _base_overrides(p.get("preset"), p.get("render", False),
-                                                               p.get("sets", ()))
-                               + [f"{k}={toml_value(v)}" for k, v in p["overrides"].items()])
-        except Exception:  # run_point records the reason
-            rows[i] = _run_point(str(p["scene_path"]), dict(p["overrides"]), str(p["out_dir"]),
-                                 p.get("preset"), tuple(p.get("sets", ())), p.get("arch", "cpu"),
-                                 p.get("render", False), False)
-            continue
-        scenes.append(scene)
-        where.append(i)
+            scenes.append(_point_scene(str(p["scene_path"]), p["overrides"], p.get("preset"),
+                                       p.get("sets", ()), p.get("render", False)))
+            where.append(i)
+        except Exception as e:  # an invalid point: recorded, the others run
+            rows[i] = _point_row(p["overrides"], None, None, _one_line(e))
+            rows[i]["wall_s"] = time.perf_counter() - t0
     for group in group_scenes(scenes, len(scenes) or 1):
         members = [where[g] for g in group]
         t0 = time.perf_counter()
@@ -586,18 +597,8 @@ def _run_points(points: list[dict]) -> list[dict]:
             summaries, error = [None] * len(group), _one_line(e)
         share = (time.perf_counter() - t0) / len(group)
         for g, i, summary in zip(group, members, summaries):
-            row = _empty_row(points[i]["overrides"])
-            row.update(_light_columns(scenes[g].raw, points[i]["overrides"]))
-            for name in _OUTCOME:
-                row[name] = None if summary is None else summary.get(name)
-            if summary is not None and summary.get("status") == "completed":
-                row["status"] = "completed"
-            else:
-                row["status"] = "failed"
-                row["error"] = error or (summary.get("message")
-                                         or f"the run ended with status {summary.get('status')!r}")
-            row["wall_s"] = share
-            rows[i] = row
+            rows[i] = _point_row(points[i]["overrides"], scenes[g].raw, summary, error)
+            rows[i]["wall_s"] = share
     return rows
 
 
