@@ -25,6 +25,9 @@ below is this table's unit column, and the file records it as its ``units`` entr
     grid_shape         (2,)        int     count  node grid (gx, gy); node i + gx j
     mid_surface        (gx,)       int     index  ids of the mid-surface node row, left to right
     midspan_node       ()          int     index  the mid-span mid-surface node
+    stability_time     (Q,)        float   s      quasi-static equilibria (empty for explicit runs)
+    lowest_eigenvalue  (Q,)        float   1/s^2  lowest lambda of K phi = lambda M phi there
+    stability_stage    (Q,)        int32   index  stage index of each equilibrium
     units              ()          str     -      JSON object: array name -> unit (UNITS)
     =================  ==========  ======  =====  ===========================================
 
@@ -62,6 +65,7 @@ UNITS: dict[str, str] = {
     "snap_time": "s", "snap_stage": "index", "snap_x": "m", "snap_cis": "1",
     "node_X": "m", "elem_nodes": "index", "grid_shape": "count", "mid_surface": "index",
     "midspan_node": "index",
+    "stability_time": "s", "lowest_eigenvalue": "1/s^2", "stability_stage": "index",
 }
 
 

@@ -57,6 +57,9 @@ class Dynamics:
     bulk_scaling: float  # factor on the bulk modulus (a speed knob: the bulk wave sets the step)
     steady_tolerance: float  # relative criterion that ends a "steady" stage
     max_steady: float | None  # cap on a "steady" stage, s; None = no cap
+    solver: str = "explicit"  # "explicit" | "quasistatic"
+    snap_integrator: str = "implicit"  # quasi-static snaps: "implicit" (generalized-alpha) | "explicit"
+    snap_step_rad: float = 0.25  # implicit snap step, radians of the first mode
 
 
 @dataclass(frozen=True)

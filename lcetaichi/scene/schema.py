@@ -62,6 +62,14 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         Key("bulk_scaling", "bulk_scaling", Number(gt=0, le=1), 1.0),
         Key("steady_tolerance", "steady_tolerance", Number(gt=0, lt=1), 1e-6),
         Key("max_steady_s", "max_steady", Number(gt=0, **SECONDS)),
+        # "explicit": leapfrog dynamics all along, the light clock compressed to light.time_scale;
+        # "quasistatic": equilibrium between snaps at the physical clock, dynamics only at a fold
+        # (SPEC section 7; sim/quasistatic.py).
+        Key("solver", "solver", Choice(["explicit", "quasistatic"]), "explicit"),
+        # the quasi-static solver's snaps: generalized-alpha on the tangent, or the explicit
+        # engine; the implicit step in radians of the first mode (docs/performance.md)
+        Key("snap_integrator", "snap_integrator", Choice(["implicit", "explicit"]), "implicit"),
+        Key("snap_step_rad", "snap_step_rad", Number(gt=0, le=5), 0.25),
     ),
     "mesh": (
         Key("rows", "rows", Number(ge=1, le=64, integer=True), 4),

@@ -21,7 +21,8 @@ from lcetaichi.errors import RunError
 
 FILENAME = "checkpoint.npz"
 _TRAJ_LISTS = ("time", "mid_x", "mid_y", "stage", *ENERGY_KEYS,
-               "residual", "snap_time", "snap_stage")
+               "residual", "snap_time", "snap_stage",
+               "stability_time", "lowest_eigenvalue", "stability_stage")
 _SNAP_LISTS = ("snap_x", "snap_cis")
 
 
@@ -85,7 +86,8 @@ def restore(sim, recorder, state: dict) -> None:
     recorder.every = int(state["recorder_every"])
     recorder.count = int(state["recorder_count"])
     for name in _TRAJ_LISTS:
-        setattr(tr, name, list(state["traj_" + name]))
+        if "traj_" + name in state:  # (a checkpoint from before the quasi-static series)
+            setattr(tr, name, list(state["traj_" + name]))
     for name in _SNAP_LISTS:
         setattr(tr, name, list(state["traj_" + name]))
     recorder.set_snap_state({k[len("snapwatch_"):]: v for k, v in state.items()

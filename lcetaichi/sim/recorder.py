@@ -41,6 +41,10 @@ class Trajectory:
     snap_x: list = field(default_factory=list)
     snap_cis: list = field(default_factory=list)
     snap_stage: list = field(default_factory=list)
+    # quasi-static runs: each accepted equilibrium's time, lowest eigenvalue [1/s^2], stage
+    stability_time: list = field(default_factory=list)
+    lowest_eigenvalue: list = field(default_factory=list)
+    stability_stage: list = field(default_factory=list)
 
 
 # Around a snap every chunk is a snapshot, from this many radians of the first mode before the
@@ -82,6 +86,12 @@ class Recorder:
         if regular:
             self._snapshot(stage)
         self.count += 1
+
+    def stability(self, stage: int, eigenvalue: float) -> None:
+        """A quasi-static equilibrium's lowest eigenvalue [1/s^2], at the current time."""
+        self.traj.stability_time.append(self.sim.time)
+        self.traj.lowest_eigenvalue.append(float(eigenvalue))
+        self.traj.stability_stage.append(stage)
 
     def _watch_snap(self, stage: int, report: dict, regular: bool) -> None:
         """Keep the chunk's state in the ring buffer (or as a snap snapshot inside a snap's
@@ -209,4 +219,7 @@ class Recorder:
             node_X=mesh.node_X, elem_nodes=mesh.elem_nodes,
             grid_shape=np.array(mesh.grid_shape), mid_surface=mesh.mid_surface,
             midspan_node=np.array(mesh.midspan_node),
+            stability_time=np.array(tr.stability_time, dtype=float),
+            lowest_eigenvalue=np.array(tr.lowest_eigenvalue, dtype=float),
+            stability_stage=np.array(tr.stability_stage, dtype=np.int32),
         )

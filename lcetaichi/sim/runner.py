@@ -161,14 +161,24 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
         stored = arrays["energy_elastic"] + arrays["energy_nematic"]
         release = measure.energy_release(arrays["time"], stored, outcome["snap_time_s"], window)
         release = release / volume * 1e-3  # J/m^3 -> mJ/cm^3
+    path = getattr(sim, "path", None)  # the quasi-static solver's counts
+    stats = path.stats() if path is not None else {}
+    folds = [t for t in stats.get("fold_times_s", []) if t >= t_start]
     summary = {
         "name": scene.name, "status": status, "message": message,
+        "solver": scene.dynamics.solver,
         **outcome,
         # the same crossing, timed from when the light came on (independent of how long the
         # dark preparation took to meet its steady test)
         "light_on_s": t_start,
         "snap_time_after_light_s": (outcome["snap_time_s"] - t_start
                                     if outcome["snap_time_s"] is not None else None),
+        # quasi-static: the first fold after light-on (the snap time is the fold plus the transit)
+        "fold_time_after_light_s": folds[0] - t_start if folds else None,
+        "newton_steps": stats.get("newton_steps", 0),
+        "newton_iterations": stats.get("newton_iterations", 0),
+        "dynamic_steps": stats.get("dynamic_steps", sim.steps),
+        "quasistatic": stats or None,
         "energy_release_mJ_cm3": release,
         "mid_deflection_um": d * 1e6,
         "length_ratio": measure.length_ratio(mesh, x),

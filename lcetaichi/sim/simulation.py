@@ -75,7 +75,10 @@ class Simulation:
         self.omega1 = first_bending_frequency(st.length, st.thickness, self.material,
                                               scene.dynamics.mass_scaling)
         self.engine.mass_damping[None] = 2.0 * scene.dynamics.mass_damping_ratio * self.omega1
-        self.mech_per_second = scene.light.time_scale / (self.omega1 * scene.light.cis_lifetime)
+        # the quasi-static solver runs the physical clock (R = omega_1 tau): no scaling at all
+        self.quasistatic = scene.dynamics.solver == "quasistatic"
+        self.mech_per_second = (1.0 if self.quasistatic else
+                                scene.light.time_scale / (self.omega1 * scene.light.cis_lifetime))
         self.time_mech = 0.0
         self.steps = 0
         self.chunks = 0

@@ -1,81 +1,26 @@
-"""The chunk loop: a scene's stages run chunk by chunk, and the mechanics relaxed under a held
-cis field (the quasi-static solver's step, `run.steady`).
+"""The chunk loop of the explicit solver: a scene's stages run chunk by chunk (`chunks.chunk`),
+and the mechanics relaxed under a held cis field (`relax_mechanics`, the steady solver's step,
+`sim.steady`).  A scene with dynamics.solver = "quasistatic" runs `sim.quasistatic` instead.
 
-A chunk: the cis update (one light pass, or a step of a ramp), `record_steps` mechanical steps,
-the clocks bumped, one chunk report (trajectory sample, steady test, blow-up check).  `chunk`
-is that step, for both loops.  The loops are generators that yield (steps, dt) where the
-engine must advance this strip: `drive` advances a strip on its own engine, a batch
-(`batch.run_batch`) advances many strips' requests in the same launches.
+The loops are generators that yield (steps, dt) where the engine must advance this strip:
+`drive` advances a strip on its own engine, a batch (`batch.run_batch`) advances many strips'
+requests in the same launches.
 """
 
 from __future__ import annotations
 
 import time
-import warnings
 from pathlib import Path
 
-from lcetaichi.fe import measure
-from lcetaichi.errors import RunError
-from lcetaichi.sim import checkpoint
+from lcetaichi.sim import checkpoint, quasistatic
+from lcetaichi.sim.chunks import DEFAULT_STEADY_RADIANS, chunk, drive, stage_end, stage_report
 from lcetaichi.sim.drivers import CIS_RAMP_RADIANS, make_driver, ramped_cis
 from lcetaichi.sim.recorder import Recorder
-from lcetaichi.sim.simulation import Simulation, diagnose
+from lcetaichi.sim.simulation import Simulation
 
 # The stability limit is measured again whenever the shortest node spacing has shrunk by this
 # since the last measurement (and every simulation.RESTEP_RADIANS of the first mode).
 RESTEP_SHRINK = 0.03
-# A "steady" dark stage (or a relaxation) with no cap gives up after this many radians of the
-# first mode.
-DEFAULT_STEADY_RADIANS = 400.0
-
-
-def drive(sim: Simulation, chunks):
-    """Run a chunk generator on the strip's own engine; returns what the generator returns."""
-    try:
-        while True:
-            n, dt = next(chunks)
-            sim.engine.advance(n, dt)
-    except StopIteration as done:
-        return done.value
-
-
-def chunk(sim: Simulation, n: int, before=None, retry: bool = False, on_fail=None):
-    """One chunk of n steps, as a generator: yields (n, dt) once, returns the chunk report.
-
-    Marks the state good, calls `before()` (the cis update), yields where the strip must
-    advance, bumps the clocks (time_mech, steps, chunks) and takes the report.  After a
-    blow-up the strip is back at the good state; then, with `retry` and a time step at or
-    below the measured limit, the step is halved and None returned (run the chunk again);
-    otherwise `on_fail()` is called and RunError raised with the diagnosis."""
-    eng = sim.engine
-    eng.mark_good()  # before the light pass, so a retry redoes it from the same cis
-    t_good = sim.time_mech
-    if before is not None:
-        before()
-    yield n, sim.dt
-    sim.time_mech += n * sim.dt
-    sim.steps += n
-    sim.chunks += 1
-    rep = eng.chunk_report()
-    status = rep["status"]
-    if not status:
-        return rep
-    eng.rewind()
-    sim.time_mech = t_good
-    if retry and sim.scene.mesh.dt_factor <= 1.0 and sim.dt_scale > 0.2:
-        # at or below the measured limit a blow-up means the state stiffened within the chunk:
-        # retry it from the last good state with half the step
-        sim.dt_scale *= 0.5
-        sim.update_time_step()
-        msg = (f"blow-up at t = {sim.time:.4g} s with mesh.dt_factor = "
-               f"{sim.scene.mesh.dt_factor:g}: retried from the last good state with the "
-               f"time step halved (x{sim.dt_scale:g})")
-        sim.warnings.append(msg)
-        warnings.warn(msg, RuntimeWarning, stacklevel=2)
-        return None
-    if on_fail is not None:
-        on_fail()
-    raise RunError(diagnose(status, sim))
 
 
 # ---- the stages ---------------------------------------------------------------------------
@@ -91,6 +36,8 @@ def stage_chunks(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dic
                  checkpoint_dir: Path | None = None):
     """`run_stages` as a generator: it yields (steps, dt) where the engine must advance this
     strip, and returns the stage reports."""
+    if sim.quasistatic:
+        return (yield from quasistatic.stage_chunks(sim, recorder, on_chunk, resume, checkpoint_dir))
     eng = sim.engine
     if resume is None:
         first, reports = 0, []
@@ -131,9 +78,7 @@ def _stage_chunks(sim: Simulation, recorder: Recorder, k: int, reports: list, on
         t0 = float(resume["stage_t0"])
     elif k > 0:
         sim.update_time_step()
-    cap = (scene.dynamics.max_steady * sim.mech_per_second if scene.dynamics.max_steady
-           else driver.default_cap(DEFAULT_STEADY_RADIANS / sim.omega1))
-    end = t0 + stage.duration * sim.mech_per_second if stage.duration is not None else t0 + cap
+    end = stage_end(sim, stage, driver, t0)
     if hasattr(on_chunk, "stage_start"):  # a progress display: the stage's clock, once a stage
         on_chunk.stage_start(sim, k, t0 / sim.mech_per_second, end / sim.mech_per_second)
     wall_stage, steps_stage = time.perf_counter(), sim.steps
@@ -156,14 +101,7 @@ def _stage_chunks(sim: Simulation, recorder: Recorder, k: int, reports: list, on
             sim.update_time_step()
         saver.after_chunk(sim, recorder, k, t0, reports, driver)
     recorder.snapshot(k)
-    x = sim.engine.positions()
-    d = measure.midspan_deflection(sim.mesh, x)
-    return {
-        "index": k, "end_time_s": sim.time, "steady": reached if stage.duration is None else None,
-        "mid_deflection_um": d * 1e6, "state": measure.classify_state(d, sim.mesh.thickness),
-        "residual": sim.residual(),
-        "wall_s": time.perf_counter() - wall_stage, "steps": sim.steps - steps_stage,
-    }
+    return stage_report(sim, k, stage, reached, wall_stage, steps_stage)
 
 
 # ---- the held-cis relaxation ----------------------------------------------------------------

@@ -1,0 +1,253 @@
+"""Mechanical equilibrium at a frozen cis field, and its stability: Newton on the engine's energy.
+
+The residual and the energy are the engine's own (its Taichi force kernel); the tangent is
+fe/tangent.py's exact one.  Newton steps are damped by a backtracking line search on the energy
+(so Newton does not climb to a saddle), capped in size, and rejected where an element would
+invert.  The tangent's inertia (negative pivots of its symmetric factorisation) and the lowest
+eigenvalue of K phi = lambda M phi (shift-invert on the same factorisation) tell a stable
+equilibrium from a saddle; lambda is omega^2 of the slowest mode [1/s^2].
+
+Boundary conditions: prescribed nodes (clamped, pinned) drop out of the unknowns.  A free strip
+has three rigid modes (two translations, a rotation); they are removed by the constraint that
+each step be M-orthogonal to them, through the penalty  K + rho M R R^T M  with R the rigid
+modes M-orthonormal: a self-equilibrated residual then gives a step with no rigid part, and
+every deformation mode keeps its eigenvalue (it is M-orthogonal to R), while the rigid ones
+move to rho.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import LinearOperator, eigsh, splu
+
+from lcetaichi.fe.report import STATUS_INVERTED, STATUS_LOCKUP, STATUS_NONFINITE
+from lcetaichi.fe.tangent import Tangent
+
+# SuperLU with pivots kept on the diagonal and a symmetric ordering: P K P^T = L D L^T in effect,
+# so the signs of U's diagonal are the inertia of K (Sylvester).
+_SYMMETRIC_LU = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                     options=dict(SymmetricMode=True))
+
+
+@dataclass
+class Factor:
+    """A factorised tangent: solve, its inertia, and the matrix itself."""
+    matrix: sp.csr_matrix
+    lu: object
+    negative: int  # negative pivots = negative eigenvalues of the (constrained) tangent
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        return self.lu.solve(b)
+
+
+@dataclass
+class NewtonResult:
+    x: np.ndarray  # (N, 2) positions [m]
+    converged: bool
+    iterations: int
+    residual: float  # largest free force over mu * node spacing
+    energy: float  # elastic + nematic [J/m]
+    reason: str = ""  # why it stopped, when not converged
+    history: list = field(default_factory=list)  # residual after each iteration
+    tangents: int = 0  # tangents assembled and factorised
+
+
+class SingularTangent(ArithmeticError):
+    """The tangent could not be factorised (exactly singular)."""
+
+
+class Equilibrium:
+    """Newton equilibria and their stability for one strip of an Engine (StripAccess).
+
+    stress_scale: mu * node spacing [N/m], the unit of the residual; tol: converged when the
+    largest free force is below tol * stress_scale; max_step: the largest nodal move of one
+    Newton step [m] (default a fifth of the thickness)."""
+
+    def __init__(self, engine, boundary: str, stress_scale: float, tol: float = 1e-9,
+                 max_iter: int = 40, max_step: float | None = None):
+        self.engine = engine
+        self.mesh = engine.mesh
+        n = engine.node_count
+        free_nodes = np.ones(n, dtype=bool)
+        free_nodes[engine.prescribed] = False
+        self.free = np.repeat(free_nodes, 2)
+        self.tangent = Tangent(engine.mesh, engine.material, self.free)
+        self.mass = np.repeat(engine.mass, 2)[self.free]
+        self.stress_scale = float(stress_scale)
+        self.tol, self.max_iter = float(tol), int(max_iter)
+        self.max_step = float(max_step) if max_step is not None else 0.2 * engine.mesh.thickness
+        self.rigid = boundary == "free"
+        self.evaluations = 0
+        self.last_reason: str | None = None  # why the caller's last attempt failed (its note)
+
+    # ---- the engine's energy and forces -------------------------------------------------
+    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, float, int]:
+        """(free forces, energy [J/m], status flags) at positions x (N, 2); the engine is left
+        there with zero velocity."""
+        eng = self.engine
+        eng.set_positions(x)
+        self.evaluations += 1
+        status = eng.take_status()
+        f = eng.nodal_forces().reshape(-1)[self.free]
+        b = eng.strip_index
+        energy = float(eng.pool.energy_elastic[b]) + float(eng.pool.energy_nematic[b])
+        if not np.all(np.isfinite(f)) or not np.isfinite(energy):
+            status |= STATUS_NONFINITE
+        return f, energy, status
+
+    def residual_of(self, f: np.ndarray) -> float:
+        return float(np.max(np.abs(f))) / self.stress_scale if f.size else 0.0
+
+    # ---- the tangent ---------------------------------------------------------------------
+    def rigid_modes(self, x: np.ndarray) -> np.ndarray:
+        """(free dof, 3) the rigid modes at x, M-orthonormal."""
+        m = self.engine.mass
+        c = (m[:, None] * x).sum(0) / m.sum()
+        d = x - c
+        R = np.zeros((2 * len(x), 3))
+        R[0::2, 0] = 1.0
+        R[1::2, 1] = 1.0
+        R[0::2, 2], R[1::2, 2] = -d[:, 1], d[:, 0]
+        R = R[self.free]
+        Q, _ = np.linalg.qr(np.sqrt(self.mass)[:, None] * R)
+        return Q / np.sqrt(self.mass)[:, None]
+
+    def factor(self, x: np.ndarray, cis: np.ndarray) -> Factor:
+        """The (constrained) tangent at x, factorised."""
+        K = self.tangent.matrix(x, cis)
+        if self.rigid:
+            MR = self.mass[:, None] * self.rigid_modes(x)
+            rho = float(np.max(K.diagonal() / self.mass))
+            K = K + sp.csr_matrix(rho * MR @ MR.T)  # dense rows: a free strip is small
+        try:
+            lu = splu(K.tocsc(), **_SYMMETRIC_LU)
+        except RuntimeError as error:  # "Factor is exactly singular"
+            raise SingularTangent(str(error)) from None
+        negative = int(np.count_nonzero(lu.U.diagonal() < 0.0))
+        return Factor(K, lu, negative)
+
+    def lowest_modes(self, factor: Factor, k: int = 1, v0: np.ndarray | None = None):
+        """The k eigenpairs nearest zero (lambda [1/s^2], phi over the free dofs) of K phi =
+        lambda M phi, by shift-invert about 0 on the factorisation: the lowest ones when the
+        tangent is positive definite (the only states the path accepts).  phi is M-normalised."""
+        if k == 1 and v0 is not None and not factor.negative:
+            found = self._inverse_iteration(factor, v0)
+            if found is not None:
+                return found
+        n = factor.matrix.shape[0]
+        op = LinearOperator((n, n), matvec=factor.solve, dtype=np.float64)
+        M = sp.diags(self.mass)
+        k = min(k, n - 2)
+        vals, vecs = eigsh(factor.matrix, k=k, M=M, sigma=0.0, OPinv=op, which="LM", v0=v0,
+                           tol=1e-8)
+        order = np.argsort(vals)
+        return vals[order], vecs[:, order]
+
+    def _inverse_iteration(self, factor: Factor, v0: np.ndarray, tol: float = 1e-9, max_iter: int = 40):
+        """The eigenpair nearest 0 (the lowest, for a positive definite tangent) from a nearby
+        guess: v <- K^-1 M v, a solve each; None if it does not settle."""
+        v = v0 / np.sqrt(v0 @ (self.mass * v0))
+        lam = np.inf
+        for _ in range(max_iter):
+            w = factor.solve(self.mass * v)
+            norm = np.sqrt(w @ (self.mass * w))
+            if not np.isfinite(norm) or norm == 0.0:
+                return None
+            new = float(v @ (self.mass * w)) ** -1 if v @ (self.mass * w) != 0 else np.inf
+            v = w / norm
+            if abs(new - lam) <= tol * abs(new):
+                r = factor.matrix @ v - new * self.mass * v
+                if np.linalg.norm(r) <= 1e-6 * abs(new) * np.linalg.norm(self.mass * v):
+                    return np.array([new]), v[:, None]
+            lam = new
+        return None
+
+    # ---- Newton -------------------------------------------------------------------------
+    def solve(self, x0: np.ndarray, cis: np.ndarray, factor: Factor | None = None,
+              modified: bool = True) -> tuple[NewtonResult, Factor | None]:
+        """Newton from x0 at the frozen cis field.  `factor`: a tangent to start with.  With
+        `modified`, a tangent is kept while it contracts the residual at least fourfold an
+        iteration (a factorisation costs several force evaluations), else refreshed; without,
+        every iteration has its own (full Newton).  Returns the result and the last
+        factorisation used."""
+        x = np.array(x0, dtype=np.float64)
+        self.engine.set_cis(cis)  # the field the forces see is the tangent's
+        f, energy, status = self.evaluate(x)
+        if status:
+            return NewtonResult(x, False, 0, np.inf, energy, _status_reason(status)), factor
+        res = self.residual_of(f)
+        out = NewtonResult(x, res < self.tol, 0, res, energy)
+        fresh = False  # whether `factor` is the tangent at the current iterate
+        tangents = 0
+        while not out.converged and out.iterations < self.max_iter:
+            if factor is None or not modified and not fresh or (
+                    not fresh and out.history and out.history[-1] > 0.25 * prior):
+                factor = self.factor(x, cis)
+                tangents += 1
+                fresh = True
+            prior = res
+            du = factor.solve(f)
+            step = self._line_search(x, du, f, energy)
+            if step is None:
+                if not fresh:  # an old tangent: refresh it and try again
+                    factor = self.factor(x, cis)
+                    tangents += 1
+                    fresh = True
+                    continue
+                out.reason = self._failed_reason
+                break
+            x, f, energy = step
+            res = self.residual_of(f)
+            fresh = False
+            out.iterations += 1
+            out.history.append(res)
+            out.x, out.residual, out.energy = x, res, energy
+            out.converged = res < self.tol
+            if len(out.history) >= 6 and res > 0.9 * out.history[-6]:
+                out.reason = (f"Newton stalled: the largest free force stays at {res:.3g} x mu h "
+                              f"after {out.iterations} iterations")
+                break
+        if not out.converged and not out.reason:
+            out.reason = f"Newton did not converge in {self.max_iter} iterations (residual {res:.3g})"
+        out.tangents = tangents
+        return out, factor
+
+    def _line_search(self, x, du, f, energy):
+        """Backtrack along du until the energy decreases (Armijo) or, near round-off, the
+        residual does; the step is capped at max_step per node.  Returns (x, f, energy) or None
+        (with self._failed_reason)."""
+        full = np.zeros(2 * self.engine.node_count)
+        full[self.free] = du
+        move = np.max(np.hypot(full[0::2], full[1::2]))
+        alpha = min(1.0, self.max_step / move) if move > 0 else 1.0
+        slope = -float(f @ du)  # dU/dalpha at 0 (f = -grad U)
+        res0 = self.residual_of(f)
+        noise = 1e-12 * max(abs(energy), 1e-30)
+        self._failed_reason = "Newton: no step along the Newton direction lowers the energy"
+        if slope >= 0.0:
+            self._failed_reason = ("Newton: the step is not a descent direction (the tangent is "
+                                   "not positive definite here)")
+        for _ in range(30):
+            trial = x + alpha * full.reshape(-1, 2)
+            ft, et, status = self.evaluate(trial)
+            if status:
+                self._failed_reason = "Newton: " + _status_reason(status) + " along every step tried"
+            elif et <= energy + 1e-4 * alpha * slope or (abs(et - energy) < noise
+                                                        and self.residual_of(ft) < res0):
+                return trial, ft, et
+            alpha *= 0.5
+        self.evaluate(x)  # leave the engine where Newton stood
+        return None
+
+
+def _status_reason(status: int) -> str:
+    if status & STATUS_NONFINITE:
+        return "the forces are NaN or infinite"
+    if status & STATUS_INVERTED:
+        return "an element inverts (J <= 0)"
+    if status & STATUS_LOCKUP:
+        return "the Gent chain limit is reached"
+    return f"status {status}"

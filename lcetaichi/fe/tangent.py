@@ -1,0 +1,122 @@
+"""The consistent tangent K = d^2 U / dx^2 of the engine's energy, assembled sparse (numpy).
+
+The same energy as fe/material.py (Gent, isochoric + strain-nematic coupling at each of the 9
+Gauss points, mean-dilatation bulk per element), differentiated twice by hand; the forces that
+Newton balances stay the engine's own (Taichi), and tests/test_tangent.py holds this matrix
+against finite differences of those forces.  Vectorised over elements and points, so one
+tangent costs a few milliseconds at rows 4, against ~60 coloured force evaluations for a
+finite-difference one.
+
+Per point (F 2x2, F_zz = 1, J = det F, I1 = |F|^2 + 1, j = J^(-2/3), Ib = j I1,
+s = 1 - (Ib - 3)/Jm, H = F^-T):
+    W_gent = -(mu Jm / 2) ln s        dW/dIb = mu / (2 s),   d2W/dIb2 = mu / (2 Jm s^2)
+    dIb/dF_ik = j (2 F_ik - (2/3) I1 H_ik)
+    d2Ib/dF_ik dF_jl = -(2/3) H_jl dIb_ik - (4/3) j F_jl H_ik + 2 j d_ij d_kl + (2/3) j I1 H_il H_jk
+    W_nem = a mu c E:(n n - I/3)     d2W/dF_ik dF_jl = a mu c d_ij (n n - I/3)_kl
+Per element (A its reference area, area(x) = int J dA, exact with 3 x 3 Gauss, Jb = area / A):
+    U_bulk = A (K/2) (ln Jb)^2,  d area / dx_ai = sum_g w_g cof(F)_ik G_ak,
+    d2 area / dx_ai dx_bj = sum_g w_g e_ij e_kl G_ak G_bl   (constant: J is quadratic in F).
+The Kelvin-Voigt stress is a rate term: it has no place in a static tangent.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from lcetaichi.fe.material import MaterialParams
+from lcetaichi.fe.mesh import StripMesh
+
+EPS2 = np.array([[0.0, 1.0], [-1.0, 0.0]])  # the 2-D permutation symbol e_ij
+
+
+class Tangent:
+    """Sparse tangent of one strip's energy over its free degrees of freedom.
+
+    `free`: boolean mask over the 2 N degrees of freedom (2 i + component) that the assembled
+    matrix keeps (prescribed nodes' rows and columns dropped); the sparsity is built once."""
+
+    def __init__(self, mesh: StripMesh, material: MaterialParams, free: np.ndarray):
+        self.mesh, self.material = mesh, material
+        self.G = np.asarray(mesh.qp_grad, dtype=np.float64)  # (9 points, 9 nodes, 2)
+        self.N = np.asarray(mesh.qp_shape, dtype=np.float64)  # (9 points, 9 nodes)
+        self.w = np.asarray(mesh.qp_weight, dtype=np.float64)
+        self.area = float(self.w.sum())
+        self.elem = np.asarray(mesh.elem_nodes, dtype=np.int64)
+        n = np.array([np.cos(material.director_rad), np.sin(material.director_rad)])
+        nematic_kl = np.outer(n, n) - np.eye(2) / 3.0
+        self.nematic_4 = np.einsum("ij,kl->ikjl", np.eye(2), nematic_kl).reshape(4, 4)
+        # B[g, p = 2 i + k, q = 2 a + j] = dF_ik / dx_aj = d_ij G[g, a, k]
+        B = np.einsum("ij,gak->gikaj", np.eye(2), self.G).reshape(9, 4, 18)
+        self.B, self.wB = B, self.w[:, None, None] * B
+        # d2 area / dx dx, (9, 2, 9, 2), the same for every element of the uniform mesh
+        self.area_hessian = np.einsum("g,ij,gak,gbl,kl->aibj", self.w, EPS2, self.G, self.G,
+                                      EPS2).reshape(18, 18)
+        self._build_structure(np.asarray(free, dtype=bool))
+
+    def _build_structure(self, free: np.ndarray) -> None:
+        """CSR pattern of the free-free block and, per element entry, its slot (or -1)."""
+        self.free = free
+        index = np.full(free.size, -1, dtype=np.int64)
+        index[free] = np.arange(int(free.sum()))
+        self.size = int(free.sum())
+        dof = (2 * self.elem[:, :, None] + np.arange(2)[None, None, :]).reshape(len(self.elem), 18)
+        rows = np.repeat(index[dof], 18, axis=1).ravel()
+        cols = np.tile(index[dof], (1, 18)).ravel()
+        keep = (rows >= 0) & (cols >= 0)
+        key = rows[keep] * self.size + cols[keep]
+        unique, slot = np.unique(key, return_inverse=True)
+        self.keep = keep
+        self.slot = slot
+        self.nnz = len(unique)
+        self.indices = (unique % self.size).astype(np.int32)
+        counts = np.bincount(unique // self.size, minlength=self.size)
+        self.indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+
+    def element_matrices(self, x: np.ndarray, cis: np.ndarray) -> np.ndarray:
+        """(E, 18, 18) element stiffness matrices [N/m^2 per unit depth] at positions x (N, 2)
+        and nodal cis fractions (N,); degree of freedom 2 a + i of node a."""
+        mat = self.material
+        mu, jm, K, a = mat.shear_modulus, mat.gent_jm, mat.bulk_modulus, mat.coupling
+        xe = np.asarray(x, dtype=np.float64)[self.elem]  # (E, 9, 2)
+        F = np.einsum("eai,gak->egik", xe, self.G)  # (E, 9, 2, 2)
+        c = np.asarray(cis, dtype=np.float64)[self.elem] @ self.N.T  # (E, 9)
+        J = F[..., 0, 0] * F[..., 1, 1] - F[..., 0, 1] * F[..., 1, 0]
+        cof = np.stack([np.stack([F[..., 1, 1], -F[..., 1, 0]], -1),
+                        np.stack([-F[..., 0, 1], F[..., 0, 0]], -1)], -2)
+        Jc = np.maximum(J, 1e-12)
+        H = cof / Jc[..., None, None]
+        I1 = np.einsum("egik,egik->eg", F, F) + 1.0
+        j = Jc ** (-2.0 / 3.0)
+        slack = np.maximum(1.0 - (j * I1 - 3.0) / jm, 1e-9)
+        d1 = mu / (2.0 * slack)
+        d2 = mu / (2.0 * jm * slack ** 2)
+        # the 4 x 4 point tangents d2W/dF_p dF_q, p = 2 i + k, flattened
+        Fv, Hv = F.reshape(F.shape[:2] + (4,)), H.reshape(H.shape[:2] + (4,))
+        dI = j[..., None] * (2.0 * Fv - (2.0 / 3.0) * I1[..., None] * Hv)
+        # H_il H_jk as a (p = ik, q = jl) matrix: the swap of k and l in H (x) H
+        HH = np.einsum("egil,egjk->egikjl", H, H).reshape(F.shape[:2] + (4, 4))
+        jv = j[..., None, None]
+        ddI = (-(2.0 / 3.0) * (dI[..., :, None] * Hv[..., None, :])
+               - (4.0 / 3.0) * jv * (Hv[..., :, None] * Fv[..., None, :])
+               + 2.0 * jv * np.eye(4) + (2.0 / 3.0) * jv * I1[..., None, None] * HH)
+        A4 = (d2[..., None, None] * (dI[..., :, None] * dI[..., None, :]) + d1[..., None, None] * ddI
+              + (a * mu * c)[..., None, None] * self.nematic_4)
+        # element matrices: sum_g w_g B_g^T A_g B_g, B_g[p, q] = dF_p / dx_q (18 dofs q = 2 a + j)
+        AB = A4 @ self.B  # (E, 9, 4, 18)
+        Ke = np.einsum("gpq,egpr->eqr", self.wB, AB, optimize=True)
+        # mean-dilatation bulk: U = A (K/2) (ln Jb)^2 through the element's deformed area
+        g_area = np.einsum("g,egik,gak->eai", self.w, cof, self.G)  # (E, 9, 2)
+        Jb = np.maximum((J @ self.w) / self.area, 1e-12)  # int J dA, exact for the bicubic J
+        lnJ = np.log(Jb)
+        dU = K * lnJ / Jb  # dU/d area  (= A K ln Jb / Jb / A)
+        ddU = K * (1.0 - lnJ) / (Jb ** 2 * self.area)  # d2U / d area^2
+        ga = g_area.reshape(len(xe), 18)
+        Ke += ddU[:, None, None] * (ga[:, :, None] * ga[:, None, :]) + dU[:, None, None] * self.area_hessian
+        return Ke
+
+    def matrix(self, x: np.ndarray, cis: np.ndarray) -> sp.csr_matrix:
+        """The tangent over the free degrees of freedom, CSR (size x size), symmetric."""
+        Ke = self.element_matrices(x, cis).reshape(-1)[self.keep]
+        data = np.bincount(self.slot, weights=Ke, minlength=self.nnz)
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
