@@ -125,11 +125,12 @@ def _is_definition(data: dict) -> bool:
 
 
 def load_definition(path: str | Path, grid: Iterable[str | Axis] = (), preset: str | None = None,
-                    sets: Iterable[str] = (), render: bool | None = None, arch: str = "cpu"
-                    ) -> SweepDefinition:
+                    sets: Iterable[str] = (), render: bool | None = None, arch: str = "cpu",
+                    *, option: str = "--grid") -> SweepDefinition:
     """The sweep of ``path`` (a sweep definition file or a scene file) with extra ``grid`` axes
     (``KEY=SPEC``: an axis with the same key replaces the file's), ``preset`` (replaces the
-    file's) and fixed ``sets`` (``KEY=VALUE``, applied after the file's)."""
+    file's) and fixed ``sets`` (``KEY=VALUE``, applied after the file's).  ``option``: how the
+    messages name the option that gave the axes (``lcetaichi threshold`` says ``--vary``)."""
     path = Path(path)
     data = _read_toml(path)
     axes: dict[str, Axis] = {}
@@ -180,7 +181,8 @@ def load_definition(path: str | Path, grid: Iterable[str | Axis] = (), preset: s
         if "=" not in s:
             raise SweepError(f"--set {s!r}: expected KEY=VALUE")
         if check_key(s.split("=", 1)[0]) in axes:
-            raise SweepError(f"--set {s!r}: the key is also a grid axis")
+            raise SweepError(f"--set {s!r}: the key is also a grid axis" if option == "--grid"
+                             else f"--set {s!r}: the key is also the {option} key")
     if not scene.is_file():
         raise SweepError(f"{scene}: scene file not found")
     defn = SweepDefinition(name=re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "sweep",
@@ -188,7 +190,7 @@ def load_definition(path: str | Path, grid: Iterable[str | Axis] = (), preset: s
                            axes=tuple(axes.values()), render=file_render if render is None else render,
                            arch=arch, source=source)
     defn = _with_base(defn)
-    check_grid(defn)
+    check_grid(defn, option=option)
     return defn
 
 
@@ -228,18 +230,20 @@ def _checked_values(values: tuple) -> list:
     return list({toml_value(v): v for v in picked}.values())
 
 
-def _grid_error(defn: SweepDefinition, message: str, key: str | None, value: Any = None) -> SweepError:
-    """A scene error met while checking the grid, as one line naming the axis (and value)."""
+def _grid_error(defn: SweepDefinition, message: str, key: str | None, value: Any = None,
+                option: str = "--grid") -> SweepError:
+    """A scene error met while checking the grid, as one line naming the axis (and value) as
+    given by ``option``."""
     for axis in defn.axes:  # the loader says "--set KEY": here the value came from the grid
-        message = message.replace(f"(from --set {axis.key})", "(from --grid)")
-        message = message.replace(f"--set {axis.key}=", f"--grid {axis.key}=")
+        message = message.replace(f"(from --set {axis.key})", f"(from {option})")
+        message = message.replace(f"--set {axis.key}=", f"{option} {axis.key}=")
     if key is None:
         return SweepError(f"no point of the sweep can run: {message}")
-    if f"--grid {key}=" in message:  # the loader has named the axis and value already
+    if f"{option} {key}=" in message:  # the loader has named the axis and value already
         return SweepError(message)
     # the value, unless the key itself is wrong
     shown = "" if value is None or ": unknown " in message else f"={value_text(value)}"
-    return SweepError(f"--grid {key}{shown}: {message}")
+    return SweepError(f"{option} {key}{shown}: {message}")
 
 
 def _culprit(defn: SweepDefinition, message: str) -> str | None:
@@ -250,14 +254,15 @@ def _culprit(defn: SweepDefinition, message: str) -> str | None:
     return None
 
 
-def check_grid(defn: SweepDefinition) -> None:
+def check_grid(defn: SweepDefinition, *, option: str = "--grid") -> None:
     """Refuse a grid whose points cannot load, before any point runs: the scene is loaded (as
     `run_point` loads it, no Taichi) at every axis's first values, then with each value of each
     axis (`CHECK_ALL_VALUES`) in turn, the other axes at their first value.  A mistyped key,
     a value out of its range or a bad choice is one SweepError naming the axis, the value and
     the loader's reason (with its "did you mean ...").  A value that every point refuses stops
     the sweep here; a combination of values that are each valid (a ramp longer than its stage
-    at one corner of the grid) is a failed point of the table, as a blow-up is."""
+    at one corner of the grid) is a failed point of the table, as a blow-up is.  ``option``
+    names the axes' option in the messages (`_grid_error`)."""
     from lcetaichi.scene.model import SceneError
     from lcetaichi.scene.schema import load_scene
 
@@ -274,12 +279,12 @@ def check_grid(defn: SweepDefinition) -> None:
     message = problem(first)
     if message is not None:
         key = _culprit(defn, message)
-        raise _grid_error(defn, message, key, first[key] if key else None)
+        raise _grid_error(defn, message, key, first[key] if key else None, option)
     for axis in defn.axes:
         for value in _checked_values(axis.values)[1:]:  # [0] is the axis's first value
             message = problem({**first, axis.key: value})
             if message is not None:
-                raise _grid_error(defn, message, axis.key, value)
+                raise _grid_error(defn, message, axis.key, value, option)
 
 
 def definition_from_dict(d: Mapping) -> SweepDefinition:
