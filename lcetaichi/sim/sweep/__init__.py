@@ -14,6 +14,8 @@ file, or a sweep definition file that names a scene and carries its grid (docs/s
     runner.py      run_sweep: resume, the table as points end, progress
     plot.py        plot_sweep: the phase diagram, with the beam model's boundary overlaid
     cli.py         ``lcetaichi sweep`` and ``lcetaichi sweep plot DIR``
+    threshold.py   ``lcetaichi threshold``: where the outcome changes along one key (bisection
+                   of sweep points)
 
 Nothing here imports Taichi, Dask or matplotlib at import time.
 """

@@ -225,6 +225,7 @@ def run_threshold(defn: SweepDefinition, lo: float, hi: float, out_dir: str | Pa
 
     out = Path(out_dir)
     _prepare_folder(out, force)
+    lo, hi = (lo, hi) if integer else (float(lo), float(hi))
     tol = (hi - lo) * DEFAULT_TOL_FRACTION if tol is None else tol
     values = _coarse_values(lo, hi, coarse, integer)
     key = defn.keys[0]
