@@ -207,6 +207,13 @@ def test_cli_finds_the_buckling_threshold_of_a_dark_strip(tmp_path):
     assert lines[0].startswith(f"  {c['low']:.4g} < strip.prestrain < {c['high']:.4g}: ")
 
 
+def test_help_says_the_default_tol(tmp_path):
+    res = _cli("--help", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    text = " ".join(res.stdout.split())
+    assert "default: 1% of B - A" in text and "--vary KEY" in text and "--range A:B" in text
+
+
 @pytest.mark.parametrize("args, words", [
     (["--vary", "strip.prestrian", "--range", "0:0.1"], ["--vary strip.prestrian", "did you mean"]),
     (["--vary", "strip.prestrain", "--range", "0:1.5"], ["strip.prestrain", ">= 0 and < 1"]),

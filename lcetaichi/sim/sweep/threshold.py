@@ -438,7 +438,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help=f"values of the coarse scan, A and B included, >= 2 (default {DEFAULT_COARSE})")
     p.add_argument("--tol", metavar="X",
                    help=f"bisect until a bracket is at most X wide, in KEY's units, > 0 (default: "
-                        f"{DEFAULT_TOL_FRACTION:.0%} of B - A; an integer key stops at 1)")
+                        f"{DEFAULT_TOL_FRACTION * 100:g}%% of B - A; an integer key stops at 1)")
     p.add_argument("--preset", metavar="NAME", help="speed/accuracy preset: draft, standard or fine")
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                    help="a fixed override for every run (after the preset)")
