@@ -45,7 +45,7 @@ from lcetaichi.sim.sweep.table import POINTS_DIR
 
 __all__ = ["DEFAULT_SOLVER_OVERRIDE", "DEFAULT_COARSE", "DEFAULT_TOL_FRACTION", "FORMAT",
            "THRESHOLD_FILE", "DEFAULT_ROOT", "Crossing", "find_crossings", "outcome_of",
-           "outcome_text", "run_threshold", "register"]
+           "outcome_text", "report", "run_threshold", "register"]
 
 # The --set that every threshold run gets first (before the user's own --set, which can
 # override it).  Thresholds should come from quasi-static runs (SPEC section 7: the snap of an
