@@ -186,7 +186,8 @@ def test_cli_finds_the_buckling_threshold_of_a_dark_strip(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     rec = json.loads((out / "threshold.json").read_text())
     assert rec["status"] == "finished" and rec["preset"] == "draft" and rec["failed"] == 0
-    assert rec["scene"] == str(scene.resolve()) and rec["overrides"] == ["mesh.rows=1"]
+    assert rec["scene"] == str(scene.resolve())
+    assert rec["overrides"] == [threshold.DEFAULT_SOLVER_OVERRIDE, "mesh.rows=1"]  # quasi-static by default
     ends = {p["value"]: p["outcome"] for p in rec["points"]}
     assert ends[0.002] == {"snapped": False, "final_state": "flat"}
     assert ends[0.05] == {"snapped": False, "final_state": "down"}

@@ -167,12 +167,17 @@ class Equilibrium:
 
     # ---- Newton -------------------------------------------------------------------------
     def solve(self, x0: np.ndarray, cis: np.ndarray, factor: Factor | None = None,
-              modified: bool = True) -> tuple[NewtonResult, Factor | None]:
-        """Newton from x0 at the frozen cis field.  `factor`: a tangent to start with.  With
-        `modified`, a tangent is kept while it contracts the residual at least fourfold an
-        iteration (a factorisation costs several force evaluations), else refreshed; without,
-        every iteration has its own (full Newton).  Returns the result and the last
-        factorisation used."""
+              modified: bool = True, max_iter: int | None = None,
+              admissible=None) -> tuple[NewtonResult, Factor | None]:
+        """Newton from x0 at the frozen cis field (set on the engine).  `factor`: a tangent to
+        start with.  With `modified`, a tangent is kept while it contracts the residual at
+        least fourfold an iteration (a factorisation costs several force evaluations), else
+        refreshed; without, every iteration has its own (full Newton).  Where the tangent is
+        not positive definite the step is taken on K + sigma M (sigma raised until it is), a
+        descent direction for the energy, so Newton heads for a minimum, not a saddle.
+        `admissible(x) -> bool`: the line search takes no point it refuses (a basin to stay in).
+        Returns the result and the last factorisation of the plain tangent."""
+        max_iter = self.max_iter if max_iter is None else int(max_iter)
         x = np.array(x0, dtype=np.float64)
         self.engine.set_cis(cis)  # the field the forces see is the tangent's
         f, energy, status = self.evaluate(x)
@@ -181,20 +186,22 @@ class Equilibrium:
         res = self.residual_of(f)
         out = NewtonResult(x, res < self.tol, 0, res, energy)
         fresh = False  # whether `factor` is the tangent at the current iterate
-        tangents = 0
-        while not out.converged and out.iterations < self.max_iter:
-            if factor is None or not modified and not fresh or (
+        energies = [energy]
+        prior = res
+        while not out.converged and out.iterations < max_iter:
+            if factor is None or (not modified and not fresh) or (
                     not fresh and out.history and out.history[-1] > 0.25 * prior):
                 factor = self.factor(x, cis)
-                tangents += 1
+                out.tangents += 1
                 fresh = True
             prior = res
-            du = factor.solve(f)
-            step = self._line_search(x, du, f, energy)
+            step_factor = factor if not factor.negative else self._shifted(factor)
+            du = step_factor.solve(f)
+            step = self._line_search(x, du, f, energy, admissible)
             if step is None:
                 if not fresh:  # an old tangent: refresh it and try again
                     factor = self.factor(x, cis)
-                    tangents += 1
+                    out.tangents += 1
                     fresh = True
                     continue
                 out.reason = self._failed_reason
@@ -204,18 +211,33 @@ class Equilibrium:
             fresh = False
             out.iterations += 1
             out.history.append(res)
+            energies.append(energy)
             out.x, out.residual, out.energy = x, res, energy
             out.converged = res < self.tol
-            if len(out.history) >= 6 and res > 0.9 * out.history[-6]:
+            # stalled: neither the residual nor the energy has moved over six iterations
+            if (len(out.history) >= 6 and res > 0.9 * out.history[-6]
+                    and energies[-7] - energy <= 1e-12 * abs(energy)):
                 out.reason = (f"Newton stalled: the largest free force stays at {res:.3g} x mu h "
                               f"after {out.iterations} iterations")
                 break
         if not out.converged and not out.reason:
-            out.reason = f"Newton did not converge in {self.max_iter} iterations (residual {res:.3g})"
-        out.tangents = tangents
+            out.reason = f"Newton did not converge in {max_iter} iterations (residual {res:.3g})"
         return out, factor
 
-    def _line_search(self, x, du, f, energy):
+    def _shifted(self, factor: Factor) -> Factor:
+        """K + sigma M factorised, sigma doubled from 1e-7 of the largest diagonal K/M until it
+        is positive definite."""
+        d = float(np.max(factor.matrix.diagonal() / self.mass))
+        sigma = 1e-7 * d
+        for _ in range(40):
+            K = factor.matrix + sp.diags(sigma * self.mass)
+            lu = splu(K.tocsc(), **_SYMMETRIC_LU)
+            if not np.count_nonzero(lu.U.diagonal() < 0.0):
+                return Factor(K.tocsr(), lu, 0)
+            sigma *= 2.0
+        raise SingularTangent("no positive shift of the tangent found")
+
+    def _line_search(self, x, du, f, energy, admissible=None):
         """Backtrack along du until the energy decreases (Armijo) or, near round-off, the
         residual does; the step is capped at max_step per node.  Returns (x, f, energy) or None
         (with self._failed_reason)."""
@@ -235,6 +257,8 @@ class Equilibrium:
             ft, et, status = self.evaluate(trial)
             if status:
                 self._failed_reason = "Newton: " + _status_reason(status) + " along every step tried"
+            elif admissible is not None and not admissible(trial):
+                self._failed_reason = "Newton: every step tried leaves the basin of the initial state"
             elif et <= energy + 1e-4 * alpha * slope or (abs(et - energy) < noise
                                                         and self.residual_of(ft) < res0):
                 return trial, ft, et

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from lcetaichi.errors import RunError
+from lcetaichi.fe import measure
 from lcetaichi.fe.equilibrium import Equilibrium, SingularTangent
 from lcetaichi.fe.implicit import GeneralizedAlpha
 from lcetaichi.sim import checkpoint
@@ -56,6 +57,8 @@ SNAP_MIN_RADIANS = 10.0
 # Accepted steps between checkpoints (when output.checkpoint_steps > 0).
 CHECKPOINT_EVERY = 25
 NEWTON_TOL = 1e-8
+# Newton iterations allowed for a stage's first equilibrium (from the laid shape, far from it)
+SETTLE_ITERATIONS = 200
 
 
 class PathState:
@@ -114,6 +117,7 @@ def stage_chunks(sim, recorder, on_chunk=None, resume: dict | None = None,
     sim.path = path  # the summary reads its counts
     if resume is None:
         first, reports = 0, []
+        recorder.sample(0, sim.engine.chunk_report(), force_snapshot=True)  # the laid shape
     else:
         first, reports = int(resume["stage_index"]), list(resume["meta"]["reports"])
     for k in range(first, len(sim.scene.stages)):
@@ -187,7 +191,17 @@ def _settle(sim, eq: Equilibrium, path: PathState, recorder, k: int, first: bool
     shape for the first stage); records it."""
     eng = sim.engine
     cis = eng.cis()
-    result, _ = eq.solve(eng.positions(), cis)
+    x0 = eng.positions()
+    side = measure.classify_state(measure.midspan_deflection(sim.mesh, x0), sim.mesh.thickness)
+    other = {"up": "down", "down": "up"}.get(side)
+
+    def admissible(x):  # the scene chose the initial state: relax within its basin if it has one
+        d = measure.midspan_deflection(sim.mesh, x)
+        return other is None or measure.classify_state(d, sim.mesh.thickness) != other
+
+    result, _ = eq.solve(x0, cis, max_iter=SETTLE_ITERATIONS, admissible=admissible)
+    if not result.converged:  # no equilibrium in that basin (a strip with one state): anywhere
+        result, _ = eq.solve(x0, cis, max_iter=SETTLE_ITERATIONS)
     if not result.converged:
         raise RunError(f"quasi-static: no equilibrium at the start of stage {k + 1} "
                        f"(t = {sim.time:.6g} s): {result.reason}")
@@ -196,7 +210,7 @@ def _settle(sim, eq: Equilibrium, path: PathState, recorder, k: int, first: bool
         raise RunError(f"quasi-static: the equilibrium at the start of stage {k + 1} is unstable "
                        f"({path.factor.negative} negative eigenvalues)")
     if first:
-        recorder.sample(k, eng.chunk_report(), force_snapshot=True)
+        recorder.sample(k, eng.chunk_report())
         recorder.stability(k, path.lam)
     return result.x
 

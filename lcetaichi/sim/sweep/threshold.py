@@ -48,10 +48,9 @@ __all__ = ["DEFAULT_SOLVER_OVERRIDE", "DEFAULT_COARSE", "DEFAULT_TOL_FRACTION", 
            "outcome_text", "report", "run_threshold", "register"]
 
 # The --set that every threshold run gets first (before the user's own --set, which can
-# override it).  Thresholds should come from quasi-static runs (SPEC section 7: the snap of an
-# explicit run lags the light by ~1/R); once the scene key exists this becomes
-# "dynamics.solver=quasistatic".  None: no default override (explicit dynamics).
-DEFAULT_SOLVER_OVERRIDE: str | None = None
+# override it): thresholds come from quasi-static runs (SPEC section 7: the snap of an explicit
+# run lags the light by ~1/R, and the quasi-static one needs no time scaling).
+DEFAULT_SOLVER_OVERRIDE: str | None = "dynamics.solver=quasistatic"
 
 DEFAULT_COARSE = 5  # values of the coarse scan, A and B included
 DEFAULT_TOL_FRACTION = 0.01  # default --tol: this fraction of B - A
