@@ -11,7 +11,8 @@ v_(1-af), x_(1-af) likewise.  From the spectral radius at infinity rho_inf:
 - second order, unconditionally stable, high modes damped (rho_inf < 1); the trapezoidal rule
 (rho_inf = 1) can go unstable on a nonlinear snap, so the default is 0.8.  Each step is a Newton
 solve for x1 with  J = M ((1 - am) / (beta dt^2) + gamma_d (1 - af) g / (beta dt)) + (1 - af) K,
-the tangent factorised once per step and kept while it converges.
+the tangent factorised at the step's start and refreshed where it contracts the residual
+less than fourfold an iteration.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ class GeneralizedAlpha:
             return x1, v1
 
         full0 = s.x.copy()
-        factor = None
+        factor, prior = None, np.inf
         for it in range(self.max_iter + 1):
             x1, v1 = unknowns(a1)
             xm = (1.0 - af) * x1 + af * x0
@@ -85,19 +86,21 @@ class GeneralizedAlpha:
                 self.reason = _status_reason(status)
                 return None
             R = m * ((1.0 - am) * a1 + am * s.a) + c * m * ((1.0 - af) * v1 + af * s.v) - f
-            if eq.residual_of(R) < self.tol:
+            res = eq.residual_of(R)
+            if res < self.tol:
                 full = full0.copy()
                 full[eq.free.reshape(-1, 2)] = x1
                 self.iterations += it
                 return AlphaState(full, v1, a1)
             if it == self.max_iter:
                 break
-            if factor is None or it % 4 == 3:  # the tangent at the step's start, refreshed if slow
+            if factor is None or res > 0.25 * prior:  # a tangent kept while it contracts fast
                 K = eq.tangent.matrix(pos, cis)
                 coef = (1.0 - am) / (beta * dt * dt) + c * (1.0 - af) * g / (beta * dt)
                 J = (1.0 - af) * K + sp.diags(coef * m)
                 factor = splu(J.tocsc())
                 self.factorisations += 1
+            prior = res
             dx = factor.solve(-R)  # a change of x1
             a1 = a1 + dx / (dt * dt * beta)
         self.reason = f"generalized-alpha: Newton did not converge in {self.max_iter} iterations"

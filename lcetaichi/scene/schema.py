@@ -70,6 +70,8 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         # engine; the implicit step in radians of the first mode (docs/performance.md)
         Key("snap_integrator", "snap_integrator", Choice(["implicit", "explicit"]), "implicit"),
         Key("snap_step_rad", "snap_step_rad", Number(gt=0, le=5), 0.25),
+        # the quasi-static step: the largest change of any node's cis fraction in one step
+        Key("cis_step", "cis_step", Number(gt=0, le=0.5), 0.02),
     ),
     "mesh": (
         Key("rows", "rows", Number(ge=1, le=64, integer=True), 4),

@@ -178,6 +178,25 @@ class LightDriver(CisDriver):
             eng.compute_forces()
             self.settled = True
 
+    def correct(self, cis_start, t_stage: float, dt_chunk: float) -> bool:
+        """Second order in time (the quasi-static solver's corrector): redo the last update from
+        `cis_start` with the mean of the intensity it used and the intensity through the state
+        the engine holds now (the geometry and cis field at the step's end).  False, changing
+        nothing, where the light is off."""
+        mps = self.sim.mech_per_second
+        tm = (t_stage + 0.5 * dt_chunk) / mps
+        ill, model, eng = self.illumination, self.model, self.sim.engine
+        intensity = ill.intensity_at(tm)
+        if not (ill.lit and intensity > 0.0):
+            return False
+        first = model.node_intensity.to_numpy()
+        model.compute_beer(eng.pool.node_x, eng.pool.node_cis, intensity, self.depth, eng.node_base)
+        model.node_intensity.from_numpy(0.5 * (first + model.node_intensity.to_numpy()))
+        eng.set_cis(cis_start)
+        model.isomerize(eng.pool.node_cis, dt_chunk / mps, self.tau, self.saturation, eng.node_base)
+        eng.compute_forces()
+        return True
+
     def steady(self) -> bool:
         """Isomerization steady: max |dn_t/dt| tau below the scene's steady_tolerance (and any
         ramp over)."""

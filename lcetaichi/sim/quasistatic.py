@@ -37,8 +37,8 @@ from lcetaichi.sim import checkpoint
 from lcetaichi.sim.chunks import DEFAULT_STEADY_RADIANS, chunk, stage_end, stage_report
 from lcetaichi.sim.drivers import make_driver
 
-# Largest change of any node's cis fraction in one step, and the step's bounds [s].
-CIS_STEP = 0.02
+# The step's bounds [s] (its size follows dynamics.cis_step, the largest change of any node's
+# cis fraction in one step).
 MAX_STEP_TAU = 0.05  # of the cis lifetime: the light sees the geometry of the step's start
 FIRST_STEP_TAU = 1e-3
 MIN_STEP_S = 1e-7
@@ -235,13 +235,20 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
     driver.before_chunk(t_old - t0, dt)
     cis = eng.cis()
     change = float(np.max(np.abs(cis - cis_old))) if cis.size else 0.0
-    if change > 2.0 * CIS_STEP and dt > MIN_STEP_S:
+    if change > 2.0 * sim.scene.dynamics.cis_step and dt > MIN_STEP_S:
         return _reject(eng, eq, x, cis_old)
     guess = x
     if path.x_prev.size and path.dt_prev > 0:
         guess = x + (x - path.x_prev) * min(dt / path.dt_prev, 1.0)
     try:
-        result, _ = eq.solve(guess, cis, path.factor)
+        result, factor = eq.solve(guess, cis, path.factor)
+        if result.converged and hasattr(driver, "correct") and driver.correct(cis_old, t_old - t0, dt):
+            # Heun: the light of the step's end too, then the equilibrium of that cis field
+            cis = eng.cis()
+            first = result
+            result, _ = eq.solve(first.x, cis, factor)
+            result.iterations += first.iterations
+            result.tangents += first.tangents
     except SingularTangent:
         return _reject(eng, eq, x, cis_old)
     if not result.converged:
@@ -279,7 +286,7 @@ def _reject(eng, eq: Equilibrium, x: np.ndarray, cis_old: np.ndarray):
 def _next_step(sim, path: PathState, dt: float, change: float) -> float:
     """The next step: from the cis change of this one (at most doubling), capped by the cis
     lifetime and by a quarter of the predicted time to the fold."""
-    grow = 2.0 if change <= 0 else min(2.0, max(0.5, CIS_STEP / change))
+    grow = 2.0 if change <= 0 else min(2.0, max(0.5, sim.scene.dynamics.cis_step / change))
     nxt = min(dt * grow, MAX_STEP_TAU * sim.scene.light.cis_lifetime)
     if np.isfinite(path.lam_prev) and path.lam < path.lam_prev and path.lam > 0:
         to_fold = _fold_time(sim, path) - sim.time
