@@ -141,7 +141,9 @@ class Equilibrium:
         op = LinearOperator((n, n), matvec=factor.solve, dtype=np.float64)
         M = sp.diags(self.mass)
         k = min(k, n - 2)
-        vals, vecs = eigsh(factor.matrix, k=k, M=M, sigma=0.0, OPinv=op, which="LM", v0=v0,
+        # a fixed start (ARPACK's default is random): the same run gives the same digits
+        start = v0 if v0 is not None else np.linspace(1.0, 2.0, n)
+        vals, vecs = eigsh(factor.matrix, k=k, M=M, sigma=0.0, OPinv=op, which="LM", v0=start,
                            tol=1e-8)
         order = np.argsort(vals)
         return vals[order], vecs[:, order]

@@ -66,7 +66,8 @@ class PathState:
     scalars and arrays of `keys`; the factorisation is rebuilt from x)."""
 
     keys = ("dt", "dt_prev", "x_prev", "lam", "lam_prev", "t_prev", "lam_ref", "newton_steps",
-            "newton_iterations", "tangents", "rejected", "dynamic_steps", "folds", "fold_stages")
+            "newton_iterations", "tangents", "rejected", "dynamic_steps", "folds", "fold_stages",
+            "mode")
 
     def __init__(self, first_step: float):
         self.dt, self.dt_prev = first_step, 0.0
@@ -80,15 +81,17 @@ class PathState:
         self.mode = None
 
     def get_state(self) -> dict:
-        return {k: np.asarray(getattr(self, k)) for k in self.keys}
+        state = {k: np.asarray(getattr(self, k)) for k in self.keys if k != "mode"}
+        state["mode"] = np.zeros(0) if self.mode is None else self.mode  # inverse iteration's start
+        return state
 
     def set_state(self, state: dict) -> None:
         for k in self.keys:
             v = np.asarray(state[k])
             if k in ("folds", "fold_stages"):
                 setattr(self, k, v.tolist())
-            elif k == "x_prev":
-                setattr(self, k, v.copy())
+            elif k in ("x_prev", "mode"):
+                setattr(self, k, v.copy() if v.size or k == "x_prev" else None)
             else:
                 setattr(self, k, v.item())
 

@@ -1,0 +1,119 @@
+"""The quasi-static solver end to end (sim/quasistatic.py): its outputs, a fold and its snap,
+an interrupted run resumed bit for bit, and a failure that stops with its cause."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lcetaichi.errors import RunError
+from lcetaichi.fe import measure
+from lcetaichi.scene.schema import scene_from_dict
+from lcetaichi.sim import quasistatic, runner
+
+
+def lit_scene(**extra):
+    """The headline strip at one row: it folds and snaps up about 0.97 s after light-on."""
+    data = {"name": "qs", "mesh": {"rows": 1}, "dynamics": {"solver": "quasistatic"},
+            "output": {"render": False, "checkpoint_steps": 1},
+            "stages": [{"duration": "steady"},
+                       {"mask": "aperture", "width_um": 300.0, "intensity_mW_cm2": 45.0,
+                        "duration": 1.1},
+                       {"light": "off", "duration": 0.2}]}
+    for key, value in extra.items():
+        section, name = key.split("__")
+        data.setdefault(section, {})[name] = value
+    return scene_from_dict(data)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("qs") / "full"
+    summary = runner.run_scene(lit_scene(), out, quiet=True)
+    with np.load(out / "trajectory.npz") as tr:
+        arrays = {k: tr[k] for k in tr.files if k != "units"}
+    return summary, arrays
+
+
+def test_outputs_of_a_quasistatic_run(reference):
+    summary, tr = reference
+    assert summary["status"] == "completed" and summary["solver"] == "quasistatic"
+    assert summary["snapped"] and summary["initial_state"] == "down" and summary["final_state"] == "up"
+    # the snap time is the clamp-line crossing: the fold plus the transit (a few milliseconds)
+    fold, snap = summary["fold_time_after_light_s"], summary["snap_time_after_light_s"]
+    assert 0 < fold < snap < fold + 0.02
+    assert summary["newton_steps"] > 10 and summary["dynamic_steps"] > 10
+    lam = tr["lowest_eigenvalue"]
+    assert len(lam) == len(tr["stability_time"]) > 10 and np.all(lam > 0)  # every state kept is stable
+    assert np.all(np.diff(tr["stability_time"]) >= 0)
+    # lambda heads for zero before the fold: the last equilibrium before it is far softer than the first
+    t_fold = summary["light_on_s"] + fold
+    before = tr["stability_time"] <= t_fold
+    assert lam[before][-1] < 0.1 * lam[before][0]
+    # the dense record of the snap: samples every implicit step between the fold and the crossing
+    assert np.count_nonzero((tr["time"] > t_fold) & (tr["time"] < summary["light_on_s"] + snap)) >= 10
+    for v in json.loads(json.dumps(summary)).values():
+        assert not (isinstance(v, float) and not np.isfinite(v))
+
+
+def test_the_snap_swings_sideways_before_it_jumps(reference):
+    summary, tr = reference
+    t_cross = summary["snap_time_s"]
+    t_fold = summary["light_on_s"] + summary["fold_time_after_light_s"]
+    window = (tr["time"] >= t_fold) & (tr["time"] <= t_cross)
+    x0 = tr["mid_x"][window][0]
+    # the mid-span moves along the strip by more than a micrometre on its way through the flat state
+    assert np.max(np.abs(tr["mid_x"][window] - x0)) > 1e-6
+
+
+def test_an_interrupted_run_resumes_bit_for_bit(reference, tmp_path, monkeypatch):
+    _, full = reference
+    out = tmp_path / "cut"
+    calls = {"n": 0}
+    original = runner.LiveOutput.__call__
+
+    def stop_in_stage_2(self, sim, recorder):
+        original(self, sim, recorder)
+        calls["n"] += 1
+        if calls["n"] == 60:  # well into the lit stage, after a checkpoint
+            raise KeyboardInterrupt("test")
+
+    monkeypatch.setattr(runner.LiveOutput, "__call__", stop_in_stage_2)
+    monkeypatch.setattr(quasistatic, "CHECKPOINT_EVERY", 10)
+    with pytest.raises(runner.RunInterrupted):
+        runner.run_scene(lit_scene(), out, quiet=True)
+    with np.load(out / "checkpoint.npz") as ck:
+        assert int(ck["stage_index"]) == 1
+    monkeypatch.setattr(runner.LiveOutput, "__call__", original)
+    summary = runner.run_scene(lit_scene(), out, quiet=True, resume=True)
+    assert summary["status"] == "completed"
+    with np.load(out / "trajectory.npz") as tr:
+        for key, value in full.items():
+            assert np.array_equal(tr[key], value), key
+
+
+def test_no_equilibrium_stops_with_the_cause_and_no_nan(tmp_path, monkeypatch):
+    monkeypatch.setattr(quasistatic, "NEWTON_TOL", 1e-30)  # Newton can never converge
+    monkeypatch.setattr(quasistatic, "SETTLE_ITERATIONS", 6)
+    out = tmp_path / "bad"
+    with pytest.raises(RunError, match="no equilibrium at the start of stage 1"):
+        runner.run_scene(lit_scene(), out, quiet=True)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "Newton" in summary["message"]
+    with np.load(out / "trajectory.npz") as tr:
+        for key in tr.files:
+            if tr[key].dtype.kind == "f":
+                assert np.all(np.isfinite(tr[key])), key
+
+
+def test_dark_clamped_strip_matches_the_explicit_steady_state(tmp_path):
+    """The dark equilibrium is a single Newton solve; the explicit relaxation reaches the same
+    state (tests/test_scenes_run checks the explicit one against the elastica)."""
+    base = {"name": "dark", "strip": {"length_um": 500.0, "prestrain": 0.2},
+            "mesh": {"rows": 1}, "output": {"render": False}, "stages": [{"duration": "steady"}]}
+    qs = runner.run_scene(scene_from_dict({**base, "dynamics": {"solver": "quasistatic"}}),
+                          tmp_path / "qs", quiet=True)
+    ex = runner.run_scene(scene_from_dict(base), tmp_path / "ex", quiet=True)
+    assert qs["mid_deflection_um"] == pytest.approx(ex["mid_deflection_um"], rel=1e-3)
+    assert qs["stages"][0]["residual"] < 1e-7
+    assert measure.classify_state(qs["mid_deflection_um"] * 1e-6, 30e-6) == "down"
