@@ -86,11 +86,15 @@ class Equilibrium:
     # ---- the engine's energy and forces -------------------------------------------------
     def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, float, int]:
         """(free forces, energy [J/m], status flags) at positions x (N, 2); the engine is left
-        there with zero velocity."""
+        there (velocities untouched, but zeroed with Kelvin-Voigt viscosity, whose forces see
+        them)."""
         eng = self.engine
-        eng.set_positions(x)
+        if eng.pool.viscous:  # Kelvin-Voigt forces see the velocities: statics has them at zero
+            eng.set_positions(x)
+        else:
+            eng.place(x)
         self.evaluations += 1
-        status = eng.take_status()
+        status = eng.take_flags() | (0 if np.all(np.isfinite(x)) else STATUS_NONFINITE)
         f = eng.nodal_forces().reshape(-1)[self.free]
         b = eng.strip_index
         energy = float(eng.pool.energy_elastic[b]) + float(eng.pool.energy_nematic[b])

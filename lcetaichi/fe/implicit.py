@@ -39,7 +39,7 @@ class GeneralizedAlpha:
     damping: gamma_d [1/s]; tol: Newton converges when the largest free force imbalance is below
     tol * stress_scale."""
 
-    def __init__(self, eq: Equilibrium, damping: float, rho_inf: float = 0.8, tol: float = 1e-8,
+    def __init__(self, eq: Equilibrium, damping: float, rho_inf: float = 0.8, tol: float = 1e-7,
                  max_iter: int = 12):
         self.eq, self.damping, self.tol, self.max_iter = eq, float(damping), float(tol), int(max_iter)
         r = float(rho_inf)

@@ -51,6 +51,21 @@ class StripAccess:
                     else np.asarray(v, dtype=np.float64))
         self.compute_forces()
 
+    def place(self, x) -> None:
+        """Positions only (velocities as they are), and the forces there: a static evaluation
+        (forces do not depend on velocity without Kelvin-Voigt viscosity)."""
+        self._write(self.pool.node_x, np.asarray(x, dtype=np.float64))
+        self.compute_forces()
+
+    def take_flags(self) -> int:
+        """The status flags the kernels raised since the last take (cleared), without the
+        non-finite scan of take_status (for positions the host wrote and checked itself)."""
+        b = self.strip_index
+        s = int(self.pool.status[b])
+        if s:
+            self.pool.status[b] = 0
+        return s
+
     def set_cis(self, cis) -> None:
         self._write(self.pool.node_cis, np.broadcast_to(np.asarray(cis, dtype=np.float64),
                                                         (self.node_count,)).copy())

@@ -359,7 +359,7 @@ class _SettleWatch:
             saved = (path.factor, path.mode, path.lam, path.lam_prev, path.t_prev)
             _accept(path, eq, result, cis, sim.time, first_of_stage=True)
             if not path.factor.negative:
-                eq.evaluate(result.x)
+                eng.set_positions(result.x)  # at rest: statics again
                 path.x_prev, path.dt_prev, path.lam_prev = np.zeros(0), 0.0, np.nan
                 path.lam_ref = max(path.lam_ref, path.lam) if np.isfinite(path.lam_ref) else path.lam
                 self.recorder.sample(self.k, eng.chunk_report())
