@@ -243,15 +243,14 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
     guess = x
     if path.x_prev.size and path.dt_prev > 0:
         guess = x + (x - path.x_prev) * min(dt / path.dt_prev, 1.0)
-    try:
-        result, factor = eq.solve(guess, cis, path.factor)
-        if result.converged and hasattr(driver, "correct") and driver.correct(cis_old, t_old - t0, dt):
-            # Heun: the light of the step's end too, then the equilibrium of that cis field
+    if hasattr(driver, "correct"):
+        # Heun: redo the update with the mean of the step's start intensity and the end's, seen
+        # through the predicted geometry (the secant: its O(dt^2) error keeps second order)
+        eq.evaluate(guess)
+        if driver.correct(cis_old, t_old - t0, dt):
             cis = eng.cis()
-            first = result
-            result, _ = eq.solve(first.x, cis, factor)
-            result.iterations += first.iterations
-            result.tangents += first.tangents
+    try:
+        result, _ = eq.solve(guess, cis, path.factor)
     except SingularTangent:
         return _reject(eng, eq, x, cis_old)
     if not result.converged:

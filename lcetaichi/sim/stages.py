@@ -69,7 +69,7 @@ class _Checkpoints:
 def _stage_chunks(sim: Simulation, recorder: Recorder, k: int, reports: list, on_chunk,
                   resume: dict | None, saver: _Checkpoints):
     """Stage k, chunk by chunk (a generator, as stage_chunks); returns its report."""
-    scene, stage = sim.scene, sim.scene.stages[k]
+    stage = sim.scene.stages[k]
     driver = make_driver(sim, stage)
     t0 = sim.time_mech
     if resume is not None:
