@@ -56,7 +56,7 @@ SETTLE_KINETIC = 1e-4
 SNAP_MIN_RADIANS = 10.0
 # Accepted steps between checkpoints (when output.checkpoint_steps > 0).
 CHECKPOINT_EVERY = 25
-NEWTON_TOL = 1e-8
+NEWTON_TOL = 1e-6  # x mu h: the explicit solver's steady test (1e-8 moves the fold by 5e-6 s)
 # Newton iterations allowed for a stage's first equilibrium (from the laid shape, far from it)
 SETTLE_ITERATIONS = 200
 
