@@ -39,20 +39,47 @@ def run(scene: Path, out: Path, *args: str) -> dict:
     t = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t
-    row = {"scene": scene.stem, "args": list(args), "wall_s": wall, "rc": proc.returncode}
+    row = {"scene": scene.stem, "args": list(args), "wall_s": wall, "rc": proc.returncode,
+           "folder": str(out)}
     try:
         summary = json.loads((out / "summary.json").read_text())
         row.update({k: summary.get(k) for k in FIELDS})
-        with np.load(out / "trajectory.npz") as tr:
-            time_s, mid_x = tr["time"], tr["mid_x"]
-        t_on = summary.get("light_on_s") or 0.0
-        t_end = t_on + (summary.get("fold_time_after_light_s") or summary.get("snap_time_after_light_s") or np.inf)
-        before = (time_s >= t_on) & (time_s <= t_end)
-        if before.any():
-            row["drift_before_snap_um"] = float((mid_x[before][-1] - mid_x[before][0]) * 1e6)
+        row.update(drift(out, summary))
     except (OSError, ValueError, KeyError) as err:
         row["error"] = f"{err}; {proc.stderr[-400:]}"
     return row
+
+
+def drift(out: Path, summary: dict) -> dict:
+    """The mid-span's sideways drift from light-on to the start of the transit (io.transit: the
+    last sample before the crossing with |deflection| still half the final state's), the same
+    window for both solvers; without a snap, to the end of the lit stage."""
+    from lcetaichi.io.transit import transit_interval
+    with np.load(out / "trajectory.npz") as tr:
+        time_s, mid_x, defl = tr["time"], tr["mid_x"], tr["mid_deflection"]
+    t_on = summary.get("light_on_s") or 0.0
+    span = transit_interval(time_s, defl, summary.get("snap_time_s"))
+    t_end = span[0] if span else time_s[-1]
+    before = (time_s >= t_on) & (time_s <= t_end)
+    if not before.any():
+        return {}
+    return {"drift_before_snap_um": float((mid_x[before][-1] - mid_x[before][0]) * 1e6),
+            "transit_start_after_light_s": float(t_end - t_on) if span else None}
+
+
+def redo_drift(out: Path) -> None:
+    """Recompute the drift of every saved row from its run folder (after a change of its
+    definition)."""
+    for path in out.glob("*.json"):
+        rows = json.loads(path.read_text())
+        for i, r in enumerate(rows):
+            folder = r.get("folder") or str(out / "runs" / {
+                "rlimit": f"rlimit-R{r.get('R')}" if isinstance(r.get("R"), int) else f"rlimit-qs-{i}",
+                "timing": f"timing-{i}", "mesh": f"mesh-{r['scene']}-{r.get('rows')}",
+                "equivalence": f"{r['scene']}-{r.get('mode')}"}[path.stem])
+            if folder and (Path(folder) / "summary.json").exists():
+                r.update(drift(Path(folder), json.loads((Path(folder) / "summary.json").read_text())))
+        path.write_text(json.dumps(rows, indent=1))
 
 
 def save(out: Path, part: str, rows: list) -> None:
@@ -150,13 +177,17 @@ def print_tables(out: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("part", choices=["equivalence", "rlimit", "mesh", "timing", "table", "all"])
+    parser.add_argument("part", choices=["equivalence", "rlimit", "mesh", "timing", "table", "all",
+                                         "redo-drift"])
     parser.add_argument("out", type=Path)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     parts = {"equivalence": part_equivalence, "rlimit": part_rlimit, "mesh": part_mesh,
              "timing": part_timing}
     if args.part == "table":
+        print_tables(args.out)
+    elif args.part == "redo-drift":
+        redo_drift(args.out)
         print_tables(args.out)
     elif args.part == "all":
         for name in ("timing", "rlimit", "mesh", "equivalence"):

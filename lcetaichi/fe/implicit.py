@@ -67,7 +67,9 @@ class GeneralizedAlpha:
         eq, m, am, af, g, beta, c = self.eq, self.eq.mass, self.am, self.af, self.g, self.beta, self.damping
         x0 = s.x.reshape(-1)[eq.free]
         ua = x0 + dt * s.v + dt * dt * (0.5 - beta) * s.a  # the part of x1 known before a1
-        a1 = np.zeros_like(s.a)  # predictor: x1 from a1 = 0
+        # predictor: x1 = x0 (not a1 = 0, nor x0 + dt v0: the stiff modes' share of a0 and v0,
+        # times steps far beyond their period, would throw x1 off and invert elements)
+        a1 = (x0 - ua) / (dt * dt * beta)
 
         def unknowns(a_new):
             x1 = ua + dt * dt * beta * a_new
@@ -75,17 +77,25 @@ class GeneralizedAlpha:
             return x1, v1
 
         full0 = s.x.copy()
-        factor, prior = None, np.inf
+        factor, prior, dx, norm_prior = None, np.inf, None, np.inf
         for it in range(self.max_iter + 1):
-            x1, v1 = unknowns(a1)
-            xm = (1.0 - af) * x1 + af * x0
-            pos = full0.copy()
-            pos[eq.free.reshape(-1, 2)] = xm
-            f, _, status = eq.evaluate(pos)
+            # backtrack along the correction while an element inverts or the residual grows
+            for _ in range(12):
+                x1, v1 = unknowns(a1)
+                xm = (1.0 - af) * x1 + af * x0
+                pos = full0.copy()
+                pos[eq.free.reshape(-1, 2)] = xm
+                f, _, status = eq.evaluate(pos)
+                R = m * ((1.0 - am) * a1 + am * s.a) + c * m * ((1.0 - af) * v1 + af * s.v) - f
+                norm = float(np.linalg.norm(R)) if not status else np.inf
+                if dx is None or norm < norm_prior:
+                    break
+                dx = 0.5 * dx
+                a1 = a1 - dx / (dt * dt * beta)
             if status:
                 self.reason = _status_reason(status)
                 return None
-            R = m * ((1.0 - am) * a1 + am * s.a) + c * m * ((1.0 - af) * v1 + af * s.v) - f
+            norm_prior = norm
             res = eq.residual_of(R)
             if res < self.tol:
                 full = full0.copy()

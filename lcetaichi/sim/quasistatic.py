@@ -415,11 +415,12 @@ def _implicit_snap(sim, eq, path, recorder, driver, k, t0, on_chunk, watch):
         state = new
         sim.time_mech += dt
         path.dynamic_steps += 1
-        dt = min(dt_full, 2.0 * dt)
         v_full = np.zeros(eq.free.size)
         v_full[eq.free] = state.v
         eng.set_positions(state.x, v_full.reshape(-1, 2))
+        # the mass damping's work over the step: gamma m v^2 dt, v at the step's middle
         eng.dissipated = eng.dissipated + dt * gamma * float(eq.mass @ (v_mid * v_mid))
+        dt = min(dt_full, 2.0 * dt)  # back up after a halving
         rep = eng.chunk_report()
         recorder.sample(k, rep)
         if on_chunk is not None:
