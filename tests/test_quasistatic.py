@@ -12,13 +12,13 @@ from lcetaichi.scene.schema import scene_from_dict
 from lcetaichi.sim import quasistatic, runner
 
 
-def lit_scene(**extra):
+def lit_scene(lit_s=1.1, **extra):
     """The headline strip at one row: it folds and snaps up about 0.97 s after light-on."""
     data = {"name": "qs", "mesh": {"rows": 1}, "dynamics": {"solver": "quasistatic"},
-            "output": {"render": False, "checkpoint_steps": 1},
+            "output": {"render": False, "checkpoint_steps": 1},  # QS: every 25 equilibria
             "stages": [{"duration": "steady"},
                        {"mask": "aperture", "width_um": 300.0, "intensity_mW_cm2": 45.0,
-                        "duration": 1.1},
+                        "duration": lit_s},
                        {"light": "off", "duration": 0.2}]}
     for key, value in extra.items():
         section, name = key.split("__")
@@ -115,5 +115,26 @@ def test_dark_clamped_strip_matches_the_explicit_steady_state(tmp_path):
                           tmp_path / "qs", quiet=True)
     ex = runner.run_scene(scene_from_dict(base), tmp_path / "ex", quiet=True)
     assert qs["mid_deflection_um"] == pytest.approx(ex["mid_deflection_um"], rel=1e-3)
-    assert qs["stages"][0]["residual"] < 1e-7
+    assert qs["stages"][0]["residual"] < quasistatic.NEWTON_TOL
     assert measure.classify_state(qs["mid_deflection_um"] * 1e-6, 30e-6) == "down"
+
+
+@pytest.mark.slow
+def test_the_explicit_snap_closes_in_on_the_quasistatic_fold_as_R_grows(reference, tmp_path):
+    """The fold of a slowly lit strip, found by both modes: the explicit snap lags the light by
+    roughly 1/R (SPEC section 7), so doubling R must bring it towards the quasi-static answer,
+    halving the gap.  (At rows 1 and R = 100, 200: 1.2965 s, 1.1587 s; quasi-static 0.9753 s,
+    gap ratio 0.57.)"""
+    summary, _ = reference
+    qs = summary["snap_time_after_light_s"]
+    times = []
+    for R in (100, 200):
+        scene = lit_scene(1.4, light__time_scale=R, dynamics__solver="explicit",
+                          output__checkpoint_steps=0,
+                          dynamics__bulk_scaling=1.0, mesh__dt_factor=0.8,
+                          light__pass_interval_rad=0.2)
+        out = runner.run_scene(scene, tmp_path / f"R{R}", quiet=True)
+        assert out["snapped"] and out["final_state"] == "up"
+        times.append(out["snap_time_after_light_s"])
+    assert qs < times[1] < times[0]  # later than the quasi-static snap, less so at larger R
+    assert 0.4 < (times[1] - qs) / (times[0] - qs) < 0.7  # the gap about halves (1/R)
