@@ -48,7 +48,14 @@ class Tangent:
         self.nematic_4 = np.einsum("ij,kl->ikjl", np.eye(2), nematic_kl).reshape(4, 4)
         # B[g, p = 2 i + k, q = 2 a + j] = dF_ik / dx_aj = d_ij G[g, a, k]
         B = np.einsum("ij,gak->gikaj", np.eye(2), self.G).reshape(9, 4, 18)
-        self.B, self.wB = B, self.w[:, None, None] * B
+        self.B = B
+        # sum_g w_g B_g^T (.) as one matrix product over (g, p): (18, 36)
+        self.wBt = (self.w[:, None, None] * B).transpose(2, 0, 1).reshape(18, 36)
+        self.G_flat = self.G.transpose(1, 0, 2).reshape(9, 18)  # [a, (g, k)]
+        # H_il H_jk at (p = 2 i + k, q = 2 j + l): the flat indices of both factors
+        i, k, j, l = np.unravel_index(np.arange(16), (2, 2, 2, 2))
+        self.hh_left = (2 * i + l).reshape(4, 4)
+        self.hh_right = (2 * j + k).reshape(4, 4)
         # d2 area / dx dx, (9, 2, 9, 2), the same for every element of the uniform mesh
         self.area_hessian = np.einsum("g,ij,gak,gbl,kl->aibj", self.w, EPS2, self.G, self.G,
                                       EPS2).reshape(18, 18)
@@ -79,14 +86,14 @@ class Tangent:
         mat = self.material
         mu, jm, K, a = mat.shear_modulus, mat.gent_jm, mat.bulk_modulus, mat.coupling
         xe = np.asarray(x, dtype=np.float64)[self.elem]  # (E, 9, 2)
-        F = np.einsum("eai,gak->egik", xe, self.G)  # (E, 9, 2, 2)
+        F = np.matmul(xe.transpose(0, 2, 1)[:, None], self.G[None])  # (E, 9, 2, 2): F_ik
         c = np.asarray(cis, dtype=np.float64)[self.elem] @ self.N.T  # (E, 9)
         J = F[..., 0, 0] * F[..., 1, 1] - F[..., 0, 1] * F[..., 1, 0]
         cof = np.stack([np.stack([F[..., 1, 1], -F[..., 1, 0]], -1),
                         np.stack([-F[..., 0, 1], F[..., 0, 0]], -1)], -2)
         Jc = np.maximum(J, 1e-12)
         H = cof / Jc[..., None, None]
-        I1 = np.einsum("egik,egik->eg", F, F) + 1.0
+        I1 = (F * F).sum(axis=(-2, -1)) + 1.0
         j = Jc ** (-2.0 / 3.0)
         slack = np.maximum(1.0 - (j * I1 - 3.0) / jm, 1e-9)
         d1 = mu / (2.0 * slack)
@@ -95,7 +102,7 @@ class Tangent:
         Fv, Hv = F.reshape(F.shape[:2] + (4,)), H.reshape(H.shape[:2] + (4,))
         dI = j[..., None] * (2.0 * Fv - (2.0 / 3.0) * I1[..., None] * Hv)
         # H_il H_jk as a (p = ik, q = jl) matrix: the swap of k and l in H (x) H
-        HH = np.einsum("egil,egjk->egikjl", H, H).reshape(F.shape[:2] + (4, 4))
+        HH = Hv[..., self.hh_left] * Hv[..., self.hh_right]
         jv = j[..., None, None]
         ddI = (-(2.0 / 3.0) * (dI[..., :, None] * Hv[..., None, :])
                - (4.0 / 3.0) * jv * (Hv[..., :, None] * Fv[..., None, :])
@@ -104,9 +111,10 @@ class Tangent:
               + (a * mu * c)[..., None, None] * self.nematic_4)
         # element matrices: sum_g w_g B_g^T A_g B_g, B_g[p, q] = dF_p / dx_q (18 dofs q = 2 a + j)
         AB = A4 @ self.B  # (E, 9, 4, 18)
-        Ke = np.einsum("gpq,egpr->eqr", self.wB, AB, optimize=True)
+        Ke = self.wBt @ AB.reshape(len(xe), 36, 18)  # (E, 18, 18)
         # mean-dilatation bulk: U = A (K/2) (ln Jb)^2 through the element's deformed area
-        g_area = np.einsum("g,egik,gak->eai", self.w, cof, self.G)  # (E, 9, 2)
+        cof_w = (cof * self.w[None, :, None, None]).transpose(0, 2, 1, 3).reshape(len(xe), 2, 18)
+        g_area = self.G_flat @ cof_w.transpose(0, 2, 1)  # (E, 9, 2): d area / dx_ai
         Jb = np.maximum((J @ self.w) / self.area, 1e-12)  # int J dA, exact for the bicubic J
         lnJ = np.log(Jb)
         dU = K * lnJ / Jb  # dU/d area  (= A K ln Jb / Jb / A)
