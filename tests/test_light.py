@@ -27,8 +27,14 @@ _MODELS = {}
 
 
 def model(length=120 * UM, rows=2, column_width=None):
-    """A LightModel, cached per Taichi runtime (fields die with ti.reset)."""
-    key = (length, rows, column_width, id(ti.lang.impl.get_runtime().prog))
+    """A LightModel, cached per Taichi runtime (fields die with ti.reset, which conftest calls
+    between tests): the cache is emptied when the runtime's Program is another object (its id
+    alone could be a dead one's)."""
+    prog = ti.lang.impl.get_runtime().prog
+    if _MODELS.get("prog") is not prog:
+        _MODELS.clear()
+        _MODELS["prog"] = prog
+    key = (length, rows, column_width)
     if key not in _MODELS:
         mesh = build_strip_mesh(length, H, rows)
         _MODELS[key] = LightModel(mesh, column_width)

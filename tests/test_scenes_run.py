@@ -46,16 +46,17 @@ def expected_at_tiny_size(scene):
     return scene.strip.initial, f"a {scene.strip.boundary} strip keeps its initial state over a few ms"
 
 
-# The tiny runs in a few fresh interpreters, 7 scenes each: late in a long test process each
-# tiny run cost about 12 s (3-4 s in a fresh one), most of it Taichi materialising the kernels
-# of a new Engine, and that cost grows with the fields a process has allocated.
+# The tiny runs in a few fresh interpreters, 7 scenes each, each on a fresh Taichi runtime:
+# Taichi's offline cache keys a kernel by the SNode ids of its fields, which only grow within
+# one runtime, so a second Engine in the same runtime compiles every kernel anew (~11 s for a
+# tiny run against ~3 s from the cache; see tests/conftest.py).
 TINY_RUNS = """
 import json, sys
 from lcetaichi import backend
 from lcetaichi.scene.schema import load_scene
 from lcetaichi.sim.runner import run_scene
-backend.ensure("cpu", 64)
 for path, sets, out in json.loads(sys.argv[1]):
+    backend.init("cpu", 64)
     try:
         run_scene(load_scene(path, sets), out, quiet=True)
     except Exception as e:  # the scene's test reports it
