@@ -61,6 +61,18 @@ def ensure(arch: str = "cpu", float_bits: int = 64) -> None:
         init(arch, float_bits)
 
 
+def fresh(arch: str = "cpu", float_bits: int = 64) -> None:
+    """`ensure`, and restart Taichi if its runtime already holds fields: Taichi's offline cache
+    keys a kernel by the ids of the fields it touches, ids only grow within one runtime, so
+    every Engine after the first in a runtime compiles all its kernels again (~11 s for a tiny
+    run against ~3 s from the cache).  For a process that runs scene after scene (sweep and
+    threshold points; the test suite does the same in tests/conftest.py)."""
+    from taichi.lang import impl
+    if _state["arch"] == arch and _state["float_bits"] == float_bits and not impl.get_runtime().materialized:
+        return
+    init(arch, float_bits)
+
+
 def real():
     """The Taichi real type in force."""
     return ti.f64 if _state["float_bits"] == 64 else ti.f32

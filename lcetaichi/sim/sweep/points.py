@@ -148,7 +148,9 @@ def _run_point(scene_path: str, overrides: dict, out_dir: str, preset: str | Non
     try:
         scene = _point_scene(scene_path, overrides, preset, sets, render)
         raw = scene.raw
+        from lcetaichi import backend
         from lcetaichi.sim.runner import run_scene
+        backend.fresh(arch, scene.mesh.float_bits)  # this point's kernels from the offline cache
 
         out = Path(out_dir)
         summary = run_scene(scene, out, arch=arch, force=True, quiet=True,
@@ -186,6 +188,8 @@ def _run_points(points: list[dict]) -> list[dict]:
         members = [where[g] for g in group]
         t0 = time.perf_counter()
         try:
+            from lcetaichi import backend
+            backend.fresh(points[members[0]].get("arch", "cpu"), scenes[group[0]].mesh.float_bits)
             summaries = run_batch([scenes[g] for g in group],
                                   [Path(points[i]["out_dir"]) for i in members],
                                   arch=points[members[0]].get("arch", "cpu"), force=True, quiet=True)
