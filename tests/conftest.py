@@ -20,8 +20,13 @@ def taichi_cpu():
 
 
 @pytest.fixture(autouse=True)
-def fresh_taichi(taichi_cpu):
-    """Restart Taichi (CPU, float64) before the test if the last one materialised any field."""
+def fresh_taichi(request, taichi_cpu):
+    """Restart Taichi (CPU, float64) before the test if the last one materialised any field.
+    A test marked `shared_taichi` keeps the runtime: its module shares Taichi fields between
+    tests (a module-scoped Engine, which starts its own runtime with backend.init)."""
+    if request.node.get_closest_marker("shared_taichi") is not None:
+        yield
+        return
     if backend.current_arch() is None or impl.get_runtime().materialized:
         backend.init("cpu", 64)
     yield

@@ -10,7 +10,10 @@ from lcetaichi.fe import measure
 from lcetaichi.fe.equilibrium import Equilibrium
 from lcetaichi.fe.implicit import GeneralizedAlpha
 from lcetaichi.scene.schema import scene_from_dict
+from lcetaichi import backend
 from lcetaichi.sim.simulation import Simulation
+
+pytestmark = pytest.mark.shared_taichi  # the module's strip (an Engine) serves every test
 
 
 def small_scene(**strip):
@@ -21,6 +24,7 @@ def small_scene(**strip):
 
 @pytest.fixture(scope="module")
 def sim():
+    backend.init("cpu", 64)  # a runtime of its own, kept for the module (shared_taichi)
     sim = Simulation(small_scene())
     sim.laid = sim.engine.positions()
     return sim
