@@ -9,10 +9,10 @@ equilibrium from a saddle; lambda is omega^2 of the slowest mode [1/s^2].
 
 Boundary conditions: prescribed nodes (clamped, pinned) drop out of the unknowns.  A free strip
 has three rigid modes (two translations, a rotation); they are removed by the constraint that
-each step be M-orthogonal to them, through the penalty  K + rho M R R^T M  with R the rigid
-modes M-orthonormal: a self-equilibrated residual then gives a step with no rigid part, and
-every deformation mode keeps its eigenvalue (it is M-orthogonal to R), while the rigid ones
-move to rho.
+each step be M-orthogonal to them: the factorised matrix is K + sigma M (sigma a 1e-9 of the
+stiffest diagonal: regular, every mode lifted by sigma), and every solution is projected onto
+the M-complement of R, the rigid modes M-orthonormal.  Deformation modes keep their
+eigenvalues (reported with sigma taken off); the matrix stays sparse.
 """
 
 from __future__ import annotations
@@ -34,13 +34,17 @@ _SYMMETRIC_LU = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
 
 @dataclass
 class Factor:
-    """A factorised tangent: solve, its inertia, and the matrix itself."""
+    """A factorised tangent: solve, its inertia, and the matrix itself (plus `shift` sigma M,
+    with `project` removing the rigid modes from every solution, for a free strip)."""
     matrix: sp.csr_matrix
     lu: object
     negative: int  # negative pivots = negative eigenvalues of the (constrained) tangent
+    shift: float = 0.0
+    project: object = None
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        return self.lu.solve(b)
+        x = self.lu.solve(b)
+        return x if self.project is None else self.project(x)
 
 
 @dataclass
@@ -122,25 +126,33 @@ class Equilibrium:
     def factor(self, x: np.ndarray, cis: np.ndarray) -> Factor:
         """The (constrained) tangent at x, factorised."""
         K = self.tangent.matrix(x, cis)
+        shift, project = 0.0, None
         if self.rigid:
-            MR = self.mass[:, None] * self.rigid_modes(x)
-            rho = float(np.max(K.diagonal() / self.mass))
-            K = K + sp.csr_matrix(rho * MR @ MR.T)  # dense rows: a free strip is small
+            # K + sigma M is regular (the rigid modes at sigma, every deformation mode lifted
+            # by sigma, far below the lowest); solutions lose their rigid part by projection
+            R, m = self.rigid_modes(x), self.mass
+            shift = 1e-9 * float(np.max(K.diagonal() / m))
+            K = K + sp.diags(shift * m)
+
+            def project(u):
+                return u - R @ (R.T @ (m * u))
         try:
             lu = splu(K.tocsc(), **_SYMMETRIC_LU)
         except RuntimeError as error:  # "Factor is exactly singular"
             raise SingularTangent(str(error)) from None
         negative = int(np.count_nonzero(lu.U.diagonal() < 0.0))
-        return Factor(K, lu, negative)
+        return Factor(K, lu, negative, shift, project)
 
     def lowest_modes(self, factor: Factor, k: int = 1, v0: np.ndarray | None = None):
         """The k eigenpairs nearest zero (lambda [1/s^2], phi over the free dofs) of K phi =
         lambda M phi, by shift-invert about 0 on the factorisation: the lowest ones when the
         tangent is positive definite (the only states the path accepts).  phi is M-normalised."""
-        if k == 1 and v0 is not None and not factor.negative:
-            found = self._inverse_iteration(factor, v0)
+        if k == 1 and (v0 is not None or factor.project is not None) and not factor.negative:
+            start = v0 if v0 is not None else np.linspace(1.0, 2.0, factor.matrix.shape[0])
+            found = self._inverse_iteration(factor, start if factor.project is None
+                                            else factor.project(start))
             if found is not None:
-                return found
+                return found[0] - factor.shift, found[1]
         n = factor.matrix.shape[0]
         op = LinearOperator((n, n), matvec=factor.solve, dtype=np.float64)
         M = sp.diags(self.mass)
@@ -150,7 +162,7 @@ class Equilibrium:
         vals, vecs = eigsh(factor.matrix, k=k, M=M, sigma=0.0, OPinv=op, which="LM", v0=start,
                            tol=1e-8)
         order = np.argsort(vals)
-        return vals[order], vecs[:, order]
+        return vals[order] - factor.shift, vecs[:, order]
 
     def _inverse_iteration(self, factor: Factor, v0: np.ndarray, tol: float = 1e-9, max_iter: int = 40):
         """The eigenpair nearest 0 (the lowest, for a positive definite tangent) from a nearby
@@ -239,7 +251,7 @@ class Equilibrium:
             K = factor.matrix + sp.diags(sigma * self.mass)
             lu = splu(K.tocsc(), **_SYMMETRIC_LU)
             if not np.count_nonzero(lu.U.diagonal() < 0.0):
-                return Factor(K.tocsr(), lu, 0)
+                return Factor(K.tocsr(), lu, 0, factor.shift + sigma, factor.project)
             sigma *= 2.0
         raise SingularTangent("no positive shift of the tangent found")
 
