@@ -134,7 +134,7 @@ class Equilibrium:
             shift = 1e-9 * float(np.max(K.diagonal() / m))
             K = K + sp.diags(shift * m)
 
-            def project(u):
+            def project(u):  # noqa: F811 - the free strip's projection replaces the None
                 return u - R @ (R.T @ (m * u))
         try:
             lu = splu(K.tocsc(), **_SYMMETRIC_LU)
