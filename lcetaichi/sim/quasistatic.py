@@ -239,7 +239,7 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
     cis = eng.cis()
     change = float(np.max(np.abs(cis - cis_old))) if cis.size else 0.0
     if change > 2.0 * sim.scene.dynamics.cis_step and dt > MIN_STEP_S:
-        return _reject(eng, eq, x, cis_old)
+        return _reject(eng, eq, x, cis_old, "the cis field changed too much in one step")
     guess = x
     if path.x_prev.size and path.dt_prev > 0:
         guess = x + (x - path.x_prev) * min(dt / path.dt_prev, 1.0)
@@ -252,23 +252,22 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
     try:
         result, _ = eq.solve(guess, cis, path.factor)
     except SingularTangent:
-        return _reject(eng, eq, x, cis_old)
+        return _reject(eng, eq, x, cis_old, "the tangent is exactly singular")
     if not result.converged:
-        eq.last_reason = result.reason
-        return _reject(eng, eq, x, cis_old)
+        return _reject(eng, eq, x, cis_old, result.reason)
     move = float(np.max(np.hypot(*(result.x - x).T)))
     old = (path.factor, path.mode, path.lam, path.lam_prev, path.t_prev)
     try:
         _accept(path, eq, result, cis, t_old)
     except SingularTangent:
-        return _reject(eng, eq, x, cis_old)
+        return _reject(eng, eq, x, cis_old, "the tangent is exactly singular")
     if path.factor.negative or move > JUMP_FRACTION * sim.mesh.thickness:
-        eq.last_reason = (f"the equilibrium found is unstable ({path.factor.negative} negative "
-                          f"eigenvalues)" if path.factor.negative else
-                          f"the equilibrium found lies {move * 1e6:.3g} um away (another branch)")
+        reason = (f"the equilibrium found is unstable ({path.factor.negative} negative "
+                  f"eigenvalues)" if path.factor.negative else
+                  f"the equilibrium found lies {move * 1e6:.3g} um away (another branch)")
         path.factor, path.mode, path.lam, path.lam_prev, path.t_prev = old
         path.newton_iterations -= result.iterations
-        return _reject(eng, eq, x, cis_old)
+        return _reject(eng, eq, x, cis_old, reason)
     eq.evaluate(result.x)  # the engine at the equilibrium (its forces and energies)
     sim.time_mech = t_old + dt
     path.x_prev, path.dt_prev = x, dt
@@ -277,9 +276,9 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
     return result.x
 
 
-def _reject(eng, eq: Equilibrium, x: np.ndarray, cis_old: np.ndarray):
-    if eq.last_reason is None:
-        eq.last_reason = "the cis field changed too much in one step"
+def _reject(eng, eq: Equilibrium, x: np.ndarray, cis_old: np.ndarray, reason: str):
+    """A step that failed: its reason kept for the diagnosis, the engine back at x."""
+    eq.last_reason = reason
     eng.set_cis(cis_old)
     eq.evaluate(x)
     return None
@@ -372,6 +371,14 @@ class _SettleWatch:
         return self.sim.time_mech < self.cap
 
 
+def _sample_snap(sim, recorder, k: int, rep: dict, on_chunk, watch):
+    """Record one snap step and ask the watch whether the strip has settled (its equilibrium)."""
+    recorder.sample(k, rep)
+    if on_chunk is not None:
+        on_chunk(sim, recorder)
+    return watch(rep["energy_kinetic"])
+
+
 def _explicit_snap(sim, path, recorder, driver, k, t0, on_chunk, watch):
     """The snap on the explicit engine (leapfrog chunks, `chunks.chunk`)."""
     sim.update_time_step()
@@ -382,10 +389,7 @@ def _explicit_snap(sim, path, recorder, driver, k, t0, on_chunk, watch):
         if rep is None:
             continue
         path.dynamic_steps += n
-        recorder.sample(k, rep)
-        if on_chunk is not None:
-            on_chunk(sim, recorder)
-        found = watch(rep["energy_kinetic"])
+        found = _sample_snap(sim, recorder, k, rep, on_chunk, watch)
         if found is not None:
             return found
     return None
@@ -422,10 +426,7 @@ def _implicit_snap(sim, eq, path, recorder, driver, k, t0, on_chunk, watch):
         eng.dissipated = eng.dissipated + dt * gamma * float(eq.mass @ (v_mid * v_mid))
         dt = min(dt_full, 2.0 * dt)  # back up after a halving
         rep = eng.chunk_report()
-        recorder.sample(k, rep)
-        if on_chunk is not None:
-            on_chunk(sim, recorder)
-        found = watch(rep["energy_kinetic"])
+        found = _sample_snap(sim, recorder, k, rep, on_chunk, watch)
         if found is not None:
             return found
     return None
