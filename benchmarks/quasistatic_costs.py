@@ -1,12 +1,19 @@
 """What one quasi-static step costs, piece by piece (medians of repeated calls, one process):
 a force evaluation through the engine, the exact tangent, its factorisation with inertia, the
-lowest mode by inverse iteration, one light pass.
+lowest mode by inverse iteration, one light pass.  With --profile, the headline scene run
+quasi-statically in this process, with the time spent in each piece and the snap's
+generalized-alpha counts (steps, failures, iterations, factorisations, force evaluations).
 
     python benchmarks/quasistatic_costs.py [ROWS ...]
+    python benchmarks/quasistatic_costs.py --profile ROWS [KEY=VALUE ...]   # scene overrides
 """
 
+import collections
+import functools
+import shutil
 import statistics
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -51,7 +58,70 @@ def costs(rows: int) -> dict:
     }
 
 
+def profile(rows: int, overrides=()) -> None:
+    """The headline scene at `rows`, quasi-statically, with every piece timed (wrapped)."""
+    from lcetaichi.fe import equilibrium, implicit, strips, tangent
+    from lcetaichi.sim import drivers
+    from lcetaichi.sim.runner import run_scene
+
+    spent, calls, snap = collections.defaultdict(float), collections.Counter(), collections.Counter()
+    in_snap = [False]
+
+    def wrap(owner, name):
+        fn = getattr(owner, name)
+
+        @functools.wraps(fn)
+        def timed(*a, **k):
+            t = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[name] += time.perf_counter() - t
+                calls[name] += 1
+                if name == "evaluate" and in_snap[0]:
+                    snap["evaluations"] += 1
+        setattr(owner, name, timed)
+
+    for owner, name in ((equilibrium.Equilibrium, "evaluate"), (equilibrium.Equilibrium, "factor"),
+                        (equilibrium.Equilibrium, "solve"), (equilibrium.Equilibrium, "lowest_modes"),
+                        (tangent.Tangent, "matrix"), (drivers.LightDriver, "before_chunk"),
+                        (drivers.LightDriver, "correct"), (strips.StripAccess, "chunk_report")):
+        wrap(owner, name)
+    step = implicit.GeneralizedAlpha.step
+
+    def counted(self, state, dt, cis):
+        in_snap[0] = True
+        i0, f0 = self.iterations, self.factorisations
+        out = step(self, state, dt, cis)
+        in_snap[0] = False
+        snap["steps"] += 1
+        snap["failed"] += out is None
+        snap["iterations (accepted steps)"] += self.iterations - i0
+        snap["factorisations"] += self.factorisations - f0
+        return out
+    implicit.GeneralizedAlpha.step = counted
+
+    scene = load_scene("scenes/aperture-300um-45mW.toml",
+                       [f"mesh.rows={rows}", "dynamics.solver=quasistatic", "output.render=false",
+                        *overrides])
+    out = tempfile.mkdtemp()
+    try:
+        t = time.perf_counter()
+        summary = run_scene(scene, out, quiet=True)
+        wall = time.perf_counter() - t
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    print(f"rows {rows}: {wall:.1f} s in this process; snap {summary['snap_time_after_light_s']:.6f} s "
+          f"after light-on; {summary['quasistatic']}")
+    for name, seconds in sorted(spent.items(), key=lambda kv: -kv[1]):
+        print(f"  {name:14s} {seconds:7.2f} s  {calls[name]:6d} calls  {1e3 * seconds / calls[name]:7.2f} ms")
+    print("  snap:", dict(snap))
+
+
 if __name__ == "__main__":
     backend.ensure("cpu", 64)
-    for rows in [int(a) for a in sys.argv[1:]] or [2, 4]:
-        print(costs(rows))
+    if sys.argv[1:2] == ["--profile"]:
+        profile(int(sys.argv[2]), sys.argv[3:])
+    else:
+        for rows in [int(a) for a in sys.argv[1:]] or [2, 4]:
+            print(costs(rows))
