@@ -19,17 +19,68 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import weakref
+
 import numpy as np
+import qdldl
 import scipy.sparse as sp
-from scipy.sparse.linalg import LinearOperator, eigsh, splu
+from scipy.sparse.linalg import LinearOperator, eigsh
 
 from lcetaichi.fe.report import STATUS_INVERTED, STATUS_LOCKUP, STATUS_NONFINITE
 from lcetaichi.fe.tangent import Tangent
 
-# SuperLU with pivots kept on the diagonal and a symmetric ordering: P K P^T = L D L^T in effect,
-# so the signs of U's diagonal are the inertia of K (Sylvester).
-_SYMMETRIC_LU = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                     options=dict(SymmetricMode=True))
+
+class SingularTangent(ArithmeticError):
+    """The tangent could not be factorised (a zero pivot)."""
+
+
+class LDL:
+    """P K P^T = L D L^T of the matrices of one sparsity pattern (QDLDL: AMD ordering, no
+    pivoting), the ordering and symbolic analysis done once: a refactorisation is numeric only
+    (rows 4: 1.4 ms, against 6.2 ms for SuperLU; benchmarks/quasistatic_costs.py).  By Sylvester
+    the signs of D are the inertia of K.  Every live factorisation needs a solver of its own:
+    they are taken from a pool and go back to it when the factorisation is dropped."""
+
+    def __init__(self):
+        self._pool: list = []
+
+    def factorise(self, K: sp.csr_matrix) -> "Factorisation":
+        """K (symmetric, CSR, sorted indices) factorised."""
+        upper = self._upper(K)
+        solver = self._pool.pop() if self._pool else None
+        try:
+            if solver is None:
+                solver = qdldl.Solver(upper, upper=True)
+            else:
+                solver.update(upper, upper=True)
+        except (RuntimeError, ValueError) as error:  # a zero pivot (a fresh solver says so)
+            raise SingularTangent(str(error)) from None
+        pivots = solver.factors()[1]  # an update does not say so: read the pivots
+        if not np.all(np.isfinite(pivots)) or np.any(pivots == 0.0):
+            self._pool.append(solver)
+            raise SingularTangent("the tangent has a zero or non-finite pivot")
+        out = Factorisation(solver, int(np.count_nonzero(pivots < 0.0)))
+        weakref.finalize(out, self._pool.append, solver)
+        return out
+
+    @staticmethod
+    def _upper(K: sp.csr_matrix) -> sp.csc_matrix:
+        """The upper triangle in CSC: by symmetry, the lower triangle of the CSR arrays."""
+        row = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
+        keep = K.indices <= row
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=K.shape[0]))])
+        return sp.csc_matrix((K.data[keep], K.indices[keep], indptr), shape=K.shape)
+
+
+class Factorisation:
+    """One factorised matrix: solve, and the number of its negative pivots."""
+
+    def __init__(self, solver, negative: int):
+        self._solver = solver
+        self.negative = negative
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        return self._solver.solve(np.ascontiguousarray(b, dtype=np.float64))
 
 
 @dataclass
@@ -37,10 +88,14 @@ class Factor:
     """A factorised tangent: solve, its inertia, and the matrix itself (plus `shift` sigma M,
     with `project` removing the rigid modes from every solution, for a free strip)."""
     matrix: sp.csr_matrix
-    lu: object
-    negative: int  # negative pivots = negative eigenvalues of the (constrained) tangent
+    lu: Factorisation
     shift: float = 0.0
     project: object = None
+
+    @property
+    def negative(self) -> int:
+        """Negative pivots = negative eigenvalues of the (constrained) tangent."""
+        return self.lu.negative
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         x = self.lu.solve(b)
@@ -57,10 +112,6 @@ class NewtonResult:
     reason: str = ""  # why it stopped, when not converged
     history: list = field(default_factory=list)  # residual after each iteration
     tangents: int = 0  # tangents assembled and factorised
-
-
-class SingularTangent(ArithmeticError):
-    """The tangent could not be factorised (exactly singular)."""
 
 
 class Equilibrium:
@@ -84,6 +135,7 @@ class Equilibrium:
         self.tol, self.max_iter = float(tol), int(max_iter)
         self.max_step = float(max_step) if max_step is not None else 0.2 * engine.mesh.thickness
         self.rigid = boundary == "free"
+        self.ldl = LDL()  # every matrix factorised here has the tangent's pattern
         self.evaluations = 0
         self.last_reason: str | None = None  # why the caller's last attempt failed (its note)
 
@@ -132,16 +184,11 @@ class Equilibrium:
             # by sigma, far below the lowest); solutions lose their rigid part by projection
             R, m = self.rigid_modes(x), self.mass
             shift = 1e-9 * float(np.max(K.diagonal() / m))
-            K = K + sp.diags(shift * m)
+            K = self.shifted(K, shift * m)
 
             def project(u):  # noqa: F811 - the free strip's projection replaces the None
                 return u - R @ (R.T @ (m * u))
-        try:
-            lu = splu(K.tocsc(), **_SYMMETRIC_LU)
-        except RuntimeError as error:  # "Factor is exactly singular"
-            raise SingularTangent(str(error)) from None
-        negative = int(np.count_nonzero(lu.U.diagonal() < 0.0))
-        return Factor(K, lu, negative, shift, project)
+        return Factor(K, self.ldl.factorise(K), shift, project)
 
     def lowest_modes(self, factor: Factor, k: int = 1, v0: np.ndarray | None = None):
         """The k eigenpairs nearest zero (lambda [1/s^2], phi over the free dofs) of K phi =
@@ -242,16 +289,31 @@ class Equilibrium:
             out.reason = f"Newton did not converge in {max_iter} iterations (residual {res:.3g})"
         return out, factor
 
+    def shifted(self, K: sp.csr_matrix, diagonal: np.ndarray) -> sp.csr_matrix:
+        """K + diag(diagonal) in K's own pattern (every diagonal entry is in it)."""
+        out = K.copy()
+        out.data[self._diagonal_slots(K)] += diagonal
+        return out
+
+    def _diagonal_slots(self, K: sp.csr_matrix) -> np.ndarray:
+        if getattr(self, "_diag", None) is None:
+            row = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
+            self._diag = np.flatnonzero(K.indices == row)
+        return self._diag
+
     def _shifted(self, factor: Factor) -> Factor:
         """K + sigma M factorised, sigma doubled from 1e-7 of the largest diagonal K/M until it
         is positive definite."""
         d = float(np.max(factor.matrix.diagonal() / self.mass))
         sigma = 1e-7 * d
         for _ in range(40):
-            K = factor.matrix + sp.diags(sigma * self.mass)
-            lu = splu(K.tocsc(), **_SYMMETRIC_LU)
-            if not np.count_nonzero(lu.U.diagonal() < 0.0):
-                return Factor(K.tocsr(), lu, 0, factor.shift + sigma, factor.project)
+            K = self.shifted(factor.matrix, sigma * self.mass)
+            try:
+                shifted = Factor(K, self.ldl.factorise(K), factor.shift + sigma, factor.project)
+                if not shifted.negative:
+                    return shifted
+            except SingularTangent:
+                pass
             sigma *= 2.0
         raise SingularTangent("no positive shift of the tangent found")
 

@@ -20,10 +20,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
 from lcetaichi.fe.equilibrium import Equilibrium, _status_reason
+
+
+# Newton's step may be halved this often; a shorter step than that means the tangent no longer
+# describes the step (refresh it, or fail the step so that dt shrinks).
+MAX_HALVINGS = 6
 
 
 @dataclass
@@ -39,7 +42,7 @@ class GeneralizedAlpha:
     damping: gamma_d [1/s]; tol: Newton converges when the largest free force imbalance is below
     tol * stress_scale."""
 
-    def __init__(self, eq: Equilibrium, damping: float, rho_inf: float = 0.8, tol: float = 1e-7,
+    def __init__(self, eq: Equilibrium, damping: float, rho_inf: float = 0.5, tol: float = 1e-7,
                  max_iter: int = 12):
         self.eq, self.damping, self.tol, self.max_iter = eq, float(damping), float(tol), int(max_iter)
         r = float(rho_inf)
@@ -63,55 +66,101 @@ class GeneralizedAlpha:
         return full.reshape(-1, 2)
 
     def step(self, s: AlphaState, dt: float, cis: np.ndarray) -> AlphaState | None:
-        """One step of dt at the cis field `cis`; None if Newton fails (self.reason says why)."""
+        """One step of dt at the cis field `cis`; None if Newton fails (self.reason says why).
+
+        The balance R(x1) = 0 is the stationarity of the step's incremental potential
+            Pi(x1) = L^T (coef M)^-1 L / 2 + U(x_(1-af)) / (1 - af),
+        L the inertia and damping terms (affine in x1, slope coef M): Newton's steps are damped
+        by an Armijo backtracking on Pi, as the static ones on the energy.  A line search on
+        |R| stalls in a snap: the straight Newton step of a rotating element stretches it, and
+        the bulk modulus makes |R| grow along nearly every straight step."""
         eq, m, am, af, g, beta, c = self.eq, self.eq.mass, self.am, self.af, self.g, self.beta, self.damping
         x0 = s.x.reshape(-1)[eq.free]
         ua = x0 + dt * s.v + dt * dt * (0.5 - beta) * s.a  # the part of x1 known before a1
+        coef = (1.0 - am) / (beta * dt * dt) + c * (1.0 - af) * g / (beta * dt)
+        full0 = s.x.copy()
+
+        def at(x1):
+            a1 = (x1 - ua) / (dt * dt * beta)
+            v1 = s.v + dt * ((1.0 - g) * s.a + g * a1)
+            pos = full0.copy()
+            pos[eq.free.reshape(-1, 2)] = (1.0 - af) * x1 + af * x0
+            f, energy, status = eq.evaluate(pos)
+            L = m * ((1.0 - am) * a1 + am * s.a) + c * m * ((1.0 - af) * v1 + af * s.v)
+            merit = 0.5 * float(L @ (L / (coef * m))) + energy / (1.0 - af)
+            return _Trial(x1, a1, v1, pos, L - f, merit, status)
+
         # predictor: x1 = x0 (not a1 = 0, nor x0 + dt v0: the stiff modes' share of a0 and v0,
         # times steps far beyond their period, would throw x1 off and invert elements)
-        a1 = (x0 - ua) / (dt * dt * beta)
-
-        def unknowns(a_new):
-            x1 = ua + dt * dt * beta * a_new
-            v1 = s.v + dt * ((1.0 - g) * s.a + g * a_new)
-            return x1, v1
-
-        full0 = s.x.copy()
-        factor, prior, dx, norm_prior = None, np.inf, None, np.inf
+        now = at(x0.copy())
+        for guess in (x0 + dt * s.v, ua + dt * dt * beta * s.a):
+            other = at(guess)
+            if not other.status and other.merit < now.merit:
+                now = other
+        if now.status:
+            self.reason = _status_reason(now.status)
+            return None
+        factor, fresh, prior = None, False, np.inf
         for it in range(self.max_iter + 1):
-            # backtrack along the correction while an element inverts or the residual grows
-            for _ in range(12):
-                x1, v1 = unknowns(a1)
-                xm = (1.0 - af) * x1 + af * x0
-                pos = full0.copy()
-                pos[eq.free.reshape(-1, 2)] = xm
-                f, _, status = eq.evaluate(pos)
-                R = m * ((1.0 - am) * a1 + am * s.a) + c * m * ((1.0 - af) * v1 + af * s.v) - f
-                norm = float(np.linalg.norm(R)) if not status else np.inf
-                if dx is None or norm < norm_prior:
-                    break
-                dx = 0.5 * dx
-                a1 = a1 - dx / (dt * dt * beta)
-            if status:
-                self.reason = _status_reason(status)
-                return None
-            norm_prior = norm
-            res = eq.residual_of(R)
+            res = eq.residual_of(now.R)
             if res < self.tol:
                 full = full0.copy()
-                full[eq.free.reshape(-1, 2)] = x1
+                full[eq.free.reshape(-1, 2)] = now.x1
                 self.iterations += it
-                return AlphaState(full, v1, a1)
+                return AlphaState(full, now.v1, now.a1)
             if it == self.max_iter:
                 break
             if factor is None or res > 0.25 * prior:  # a tangent kept while it contracts fast
-                K = eq.tangent.matrix(pos, cis)
-                coef = (1.0 - am) / (beta * dt * dt) + c * (1.0 - af) * g / (beta * dt)
-                J = (1.0 - af) * K + sp.diags(coef * m)
-                factor = splu(J.tocsc())
-                self.factorisations += 1
+                factor, fresh = self._factor(now.pos, cis, coef), True
             prior = res
-            dx = factor.solve(-R)  # a change of x1
-            a1 = a1 + dx / (dt * dt * beta)
-        self.reason = f"generalized-alpha: Newton did not converge in {self.max_iter} iterations"
+            dx = factor.solve(-now.R)
+            trial = self._line_search(now, dx, at)
+            if trial is None and not fresh:  # an old tangent: refresh it and try again
+                factor, fresh = self._factor(now.pos, cis, coef), True
+                dx = factor.solve(-now.R)
+                trial = self._line_search(now, dx, at)
+            if trial is None:
+                break
+            now, fresh = trial, False
+        if not self.reason:
+            self.reason = f"generalized-alpha: Newton did not converge in {self.max_iter} iterations"
         return None
+
+    def _factor(self, pos, cis, coef):
+        K = self.eq.tangent.matrix(pos, cis)
+        K.data *= 1.0 - self.af
+        self.factorisations += 1
+        return self.eq.ldl.factorise(self.eq.shifted(K, coef * self.eq.mass))
+
+    def _line_search(self, now, dx, at):
+        """Backtrack along dx (capped at the equilibrium's largest nodal move) until Pi falls
+        (Armijo) or, near round-off, the residual does; the new trial or None (self.reason)."""
+        eq = self.eq
+        move = np.max(np.hypot(dx[0::2], dx[1::2])) if dx.size else 0.0
+        alpha = min(1.0, eq.max_step / move) if move > 0 else 1.0
+        slope = float(now.R @ dx)
+        res0 = eq.residual_of(now.R)
+        noise = 1e-12 * max(abs(now.merit), 1e-30)
+        self.reason = "generalized-alpha: no step along the Newton direction lowers the step's potential"
+        for _ in range(MAX_HALVINGS + 1):
+            trial = at(now.x1 + alpha * dx)
+            if trial.status:
+                self.reason = "generalized-alpha: " + _status_reason(trial.status) + " along every step tried"
+            elif trial.merit <= now.merit + 1e-4 * alpha * slope or (
+                    abs(trial.merit - now.merit) < noise and eq.residual_of(trial.R) < res0):
+                self.reason = ""
+                return trial
+            alpha *= 0.5
+        return None
+
+
+@dataclass
+class _Trial:
+    """One candidate x1 of a step, with what follows from it."""
+    x1: np.ndarray
+    a1: np.ndarray
+    v1: np.ndarray
+    pos: np.ndarray  # the positions where the forces were taken, x_(1-af)
+    R: np.ndarray
+    merit: float
+    status: int

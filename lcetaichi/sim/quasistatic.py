@@ -54,6 +54,8 @@ NUDGE_FRACTION = 1e-3
 SETTLE_CHECK_RADIANS = 5.0
 SETTLE_KINETIC = 1e-4
 SNAP_MIN_RADIANS = 10.0
+# A generalized-alpha step of the snap moves no node by much more than this fraction of h0.
+SNAP_MOVE_FRACTION = 0.25
 # Accepted steps between checkpoints (when output.checkpoint_steps > 0).
 CHECKPOINT_EVERY = 25
 NEWTON_TOL = 1e-6  # x mu h: the explicit solver's steady test (1e-8 moves the fold by 5e-6 s)
@@ -416,7 +418,7 @@ def _implicit_snap(sim, eq, path, recorder, driver, k, t0, on_chunk, watch):
                 raise RunError(f"quasi-static snap at t = {sim.time:.6g} s: {alpha.reason}")
             continue
         v_mid = 0.5 * (state.v + new.v)
-        state = new
+        previous, state = state.x, new
         sim.time_mech += dt
         path.dynamic_steps += 1
         v_full = np.zeros(eq.free.size)
@@ -424,7 +426,12 @@ def _implicit_snap(sim, eq, path, recorder, driver, k, t0, on_chunk, watch):
         eng.set_positions(state.x, v_full.reshape(-1, 2))
         # the mass damping's work over the step: gamma m v^2 dt, v at the step's middle
         eng.dissipated = eng.dissipated + dt * gamma * float(eq.mass @ (v_mid * v_mid))
-        dt = min(dt_full, 2.0 * dt)  # back up after a halving
+        # the next step: a nodal move of about SNAP_MOVE_FRACTION h0 (Newton covers a straight
+        # move of a rotating element in a few iterations only while it is small), at most
+        # dt_full, growing at most twofold
+        moved = float(np.max(np.hypot(*(state.x - previous).T)))
+        grow = min(2.0, SNAP_MOVE_FRACTION * sim.mesh.thickness / moved) if moved > 0 else 2.0
+        dt = min(dt_full, max(0.5, grow) * dt)
         rep = eng.chunk_report()
         found = _sample_snap(sim, recorder, k, rep, on_chunk, watch)
         if found is not None:
