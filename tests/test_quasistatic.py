@@ -80,6 +80,7 @@ def test_an_interrupted_run_resumes_bit_for_bit(reference, tmp_path, monkeypatch
 
     monkeypatch.setattr(runner.LiveOutput, "__call__", stop_in_stage_2)
     monkeypatch.setattr(quasistatic, "CHECKPOINT_EVERY", 10)
+    monkeypatch.setattr(quasistatic, "CHECKPOINT_WALL_S", 0.0)
     with pytest.raises(runner.RunInterrupted):
         runner.run_scene(lit_scene(), out, quiet=True)
     with np.load(out / "checkpoint.npz") as ck:

@@ -30,6 +30,9 @@ from lcetaichi.fe.strips import StripAccess, StripView
 # column k being fe/report.py's REPORT_KEYS[k] (the one table of the report's names).
 REPORT_SLOT = {key: slot for slot, key in enumerate(REPORT_KEYS)}  # column of Engine.report
 
+# Engine.evaluate_kernel's mode bits.
+EVAL_PLACE, EVAL_REST, EVAL_REPORT, EVAL_TAKE_FLAGS, EVAL_FORCES = 1, 2, 4, 8, 16
+
 # Boundary of a Q9 element, counter-clockwise, as (start, mid-side, end) local nodes (a = p + 3 q).
 Q9_EDGES = ((0, 1, 2), (2, 5, 8), (8, 7, 6), (6, 3, 0))
 
@@ -71,6 +74,7 @@ class Engine(StripAccess):
         # bit-reproducible whatever the thread count; a GPU keeps its parallel atomics.
         self.deterministic = backend.current_arch() == "cpu"
         self.real = backend.real()
+        self._no_nodes = np.zeros((1, 2))  # evaluate_kernel's x or f when it reads or writes none
         N, E = mesh.node_count, mesh.elem_count
         self.node_count, self.elem_count = N, E
         # allocated in this order, then filled (the order fixes the memory layout)
@@ -180,13 +184,6 @@ class Engine(StripAccess):
     def strip(self, b: int) -> StripAccess:
         """Strip b (0 is the Engine itself)."""
         return self if b == 0 else StripView(self, b)
-
-    def read_report(self, b: int) -> dict:
-        """Strip b's report as the last finish_chunk left it, keyed by REPORT_KEYS."""
-        # scalar reads: ~6 us each, against ~200 us for to_numpy (an ndarray argument) here
-        out = {k: float(self.report[b, i]) for i, k in enumerate(REPORT_KEYS)}
-        out["status"] = int(round(out["status"]))
-        return out
 
     # ---- control ---------------------------------------------------------------------
     def set_material(self, material: MaterialParams) -> None:
@@ -312,18 +309,67 @@ class Engine(StripAccess):
             self.force_pass(b)
 
     @ti.kernel
-    def forces_kernel(self, b: ti.i32):
-        """Fill strip b's node_f with -dU/dx and its elastic/nematic energies."""
-        self.forces_in_order(b)
-
-    @ti.kernel
-    def finish_chunk(self, b: ti.i32):
-        """Forces and energies at the current state (what advance left, recomputed in the same
-        order), then the report."""
+    def evaluate_kernel(self, b: ti.i32, x: ti.types.ndarray(dtype=ti.f64, ndim=2),
+                        f: ti.types.ndarray(dtype=ti.f64, ndim=2),
+                        out: ti.types.ndarray(dtype=ti.f64, ndim=1), mode: ti.i32):
+        """Strip b's forces -dU/dx and energies (node_f, energy_*), after writing x into its
+        positions (mode & EVAL_PLACE; & EVAL_REST: velocities zeroed); then the report (&
+        EVAL_REPORT) or a take of the status flags (& EVAL_TAKE_FLAGS); out = [elastic,
+        nematic, status, report...]; f = the forces (& EVAL_FORCES).  One kernel for every
+        force pass the host asks for: each kernel that inlines the element loop costs ~0.8 s of
+        Taichi's front end per process, and the numpy in and out through arguments here save
+        ~0.4 ms an evaluation against from_numpy / to_numpy."""
+        N = self.node_count
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            if mode & EVAL_PLACE:
+                for i in range(N):
+                    self.node_x[b * N + i] = ti.Vector([ti.cast(x[i, 0], self.real),
+                                                        ti.cast(x[i, 1], self.real)])
+                    if mode & EVAL_REST:
+                        self.node_v[b * N + i] = ti.Vector([0.0, 0.0])
         self.forces_in_order(b)
         ti.loop_config(serialize=True)
         for _ in range(1):
-            self.fill_report(b)
+            out[0] = ti.cast(self.energy_elastic[b], ti.f64)
+            out[1] = ti.cast(self.energy_nematic[b], ti.f64)
+            out[2] = ti.cast(self.status[b], ti.f64)
+            if mode & EVAL_REPORT:
+                self.fill_report(b)
+                for k in ti.static(range(len(REPORT_KEYS))):
+                    out[3 + k] = ti.cast(self.report[b, k], ti.f64)
+            elif mode & EVAL_TAKE_FLAGS:
+                self.status[b] = 0
+            if mode & EVAL_FORCES:
+                for i in range(N):
+                    f[i, 0] = ti.cast(self.node_f[b * N + i][0], ti.f64)
+                    f[i, 1] = ti.cast(self.node_f[b * N + i][1], ti.f64)
+
+    def evaluate_strip(self, b: int, x: np.ndarray | None = None, rest: bool = False,
+                       report: bool = False, take_flags: bool = False,
+                       forces: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """evaluate_kernel on strip b (x: positions to place first, or None): (its forces
+        (N, 2) [N/m] if `forces`, out) as numpy, freshly allocated."""
+        mode = ((EVAL_PLACE if x is not None else 0) | (EVAL_REST if rest else 0)
+                | (EVAL_REPORT if report else 0) | (EVAL_TAKE_FLAGS if take_flags else 0)
+                | (EVAL_FORCES if forces else 0))
+        f = np.zeros((self.node_count, 2)) if forces else self._no_nodes
+        out = np.zeros(3 + len(REPORT_KEYS))
+        self.evaluate_kernel(b, self._no_nodes if x is None else np.ascontiguousarray(x, dtype=np.float64),
+                             f, out, mode)
+        return f, out
+
+    def forces_kernel(self, b: int) -> None:
+        """Fill strip b's node_f with -dU/dx and its elastic/nematic energies."""
+        self.evaluate_strip(b)
+
+    def finish_chunk(self, b: int) -> dict:
+        """Forces and energies at the current state (what advance left, recomputed in the same
+        order), then the report, keyed by REPORT_KEYS (status an int; the flags cleared)."""
+        out = self.evaluate_strip(b, report=True)[1]
+        report = dict(zip(REPORT_KEYS, (float(v) for v in out[3:])))
+        report["status"] = int(round(report["status"]))
+        return report
 
     @ti.kernel
     def compute_kinetic(self, b: ti.i32):

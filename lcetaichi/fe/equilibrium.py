@@ -30,6 +30,11 @@ from lcetaichi.fe.report import STATUS_INVERTED, STATUS_LOCKUP, STATUS_NONFINITE
 from lcetaichi.fe.tangent import Tangent
 
 
+# A tangent factorised within this fraction of h0 of an equilibrium stands for the one there:
+# its lowest eigenvalue is off by about that fraction (the fold time by far less).
+NEAR_MOVE = 1e-3
+
+
 class SingularTangent(ArithmeticError):
     """The tangent could not be factorised (a zero pivot)."""
 
@@ -91,6 +96,7 @@ class Factor:
     lu: Factorisation
     shift: float = 0.0
     project: object = None
+    x: np.ndarray | None = None  # the positions (N, 2) of the tangent
 
     @property
     def negative(self) -> int:
@@ -112,6 +118,9 @@ class NewtonResult:
     reason: str = ""  # why it stopped, when not converged
     history: list = field(default_factory=list)  # residual after each iteration
     tangents: int = 0  # tangents assembled and factorised
+    # the tangent factorised at the start of Newton's last step, when that step moved no node
+    # more than NEAR_MOVE h0: it stands for the tangent at x (inertia, lowest mode)
+    near_factor: Factor | None = None
 
 
 class Equilibrium:
@@ -144,16 +153,10 @@ class Equilibrium:
         """(free forces, energy [J/m], status flags) at positions x (N, 2); the engine is left
         there (velocities untouched, but zeroed with Kelvin-Voigt viscosity, whose forces see
         them)."""
-        eng = self.engine
-        if eng.pool.viscous:  # Kelvin-Voigt forces see the velocities: statics has them at zero
-            eng.set_positions(x)
-        else:
-            eng.place(x)
         self.evaluations += 1
-        status = eng.take_flags() | (0 if np.all(np.isfinite(x)) else STATUS_NONFINITE)
-        f = eng.nodal_forces().reshape(-1)[self.free]
-        b = eng.strip_index
-        energy = float(eng.pool.energy_elastic[b]) + float(eng.pool.energy_nematic[b])
+        f, energy, status = self.engine.evaluate(x)
+        status |= 0 if np.all(np.isfinite(x)) else STATUS_NONFINITE
+        f = f.reshape(-1)[self.free]
         if not np.all(np.isfinite(f)) or not np.isfinite(energy):
             status |= STATUS_NONFINITE
         return f, energy, status
@@ -188,7 +191,7 @@ class Equilibrium:
 
             def project(u):  # noqa: F811 - the free strip's projection replaces the None
                 return u - R @ (R.T @ (m * u))
-        return Factor(K, self.ldl.factorise(K), shift, project)
+        return Factor(K, self.ldl.factorise(K), shift, project, np.array(x, dtype=np.float64))
 
     def lowest_modes(self, factor: Factor, k: int = 1, v0: np.ndarray | None = None):
         """The k eigenpairs nearest zero (lambda [1/s^2], phi over the free dofs) of K phi =
@@ -271,6 +274,8 @@ class Equilibrium:
                     continue
                 out.reason = self._failed_reason
                 break
+            moved = float(np.max(np.hypot(*(step[0] - x).T)))
+            near = factor if fresh and moved <= NEAR_MOVE * self.engine.mesh.thickness else None
             x, f, energy = step
             res = self.residual_of(f)
             fresh = False
@@ -287,6 +292,8 @@ class Equilibrium:
                 break
         if not out.converged and not out.reason:
             out.reason = f"Newton did not converge in {max_iter} iterations (residual {res:.3g})"
+        if out.converged and out.iterations:
+            out.near_factor = near
         return out, factor
 
     def shifted(self, K: sp.csr_matrix, diagonal: np.ndarray) -> sp.csr_matrix:

@@ -9,7 +9,8 @@ v_(1-af), x_(1-af) likewise.  From the spectral radius at infinity rho_inf:
     am = (2 rho - 1) / (rho + 1),  af = rho / (rho + 1),  g = 1/2 - am + af,
     beta = (1 - am + af)^2 / 4
 - second order, unconditionally stable, high modes damped (rho_inf < 1); the trapezoidal rule
-(rho_inf = 1) can go unstable on a nonlinear snap, so the default is 0.8.  Each step is a Newton
+(rho_inf = 1) can go unstable on a nonlinear snap; the default 0.5 damps the stiff modes of the
+snap (fewer failed Newton solves at rows 4 than 0.8, the same crossing).  Each step is a Newton
 solve for x1 with  J = M ((1 - am) / (beta dt^2) + gamma_d (1 - af) g / (beta dt)) + (1 - af) K,
 the tangent factorised at the step's start and refreshed where it contracts the residual
 less than fourfold an iteration.
@@ -52,6 +53,7 @@ class GeneralizedAlpha:
         self.beta = 0.25 * (1.0 - self.am + self.af) ** 2
         self.iterations = 0
         self.factorisations = 0
+        self._kept = None  # (the last converged step's factorised matrix, its coef)
         self.reason = ""
 
     def start(self, x: np.ndarray, v_free: np.ndarray, cis: np.ndarray) -> AlphaState:
@@ -90,8 +92,8 @@ class GeneralizedAlpha:
             merit = 0.5 * float(L @ (L / (coef * m))) + energy / (1.0 - af)
             return _Trial(x1, a1, v1, pos, L - f, merit, status)
 
-        # predictor: x1 = x0 (not a1 = 0, nor x0 + dt v0: the stiff modes' share of a0 and v0,
-        # times steps far beyond their period, would throw x1 off and invert elements)
+        # predictor: the lowest Pi of x1 = x0, constant velocity and constant acceleration
+        # (x0 near the fold; the others in the transit, where x0 is a step's move away)
         now = at(x0.copy())
         for guess in (x0 + dt * s.v, ua + dt * dt * beta * s.a):
             other = at(guess)
@@ -100,13 +102,17 @@ class GeneralizedAlpha:
         if now.status:
             self.reason = _status_reason(now.status)
             return None
-        factor, fresh, prior = None, False, np.inf
+        # the last step's matrix, if its dt was this one's: kept while it contracts fast
+        factor = self._kept[0] if self._kept is not None and self._kept[1] == coef else None
+        self._kept = None
+        fresh, prior = False, np.inf
         for it in range(self.max_iter + 1):
             res = eq.residual_of(now.R)
             if res < self.tol:
                 full = full0.copy()
                 full[eq.free.reshape(-1, 2)] = now.x1
                 self.iterations += it
+                self._kept = (factor, coef) if factor is not None else None
                 return AlphaState(full, now.v1, now.a1)
             if it == self.max_iter:
                 break

@@ -51,20 +51,13 @@ class StripAccess:
                     else np.asarray(v, dtype=np.float64))
         self.compute_forces()
 
-    def place(self, x) -> None:
-        """Positions only (velocities as they are), and the forces there: a static evaluation
-        (forces do not depend on velocity without Kelvin-Voigt viscosity)."""
-        self._write(self.pool.node_x, np.asarray(x, dtype=np.float64))
-        self.compute_forces()
-
-    def take_flags(self) -> int:
-        """The status flags the kernels raised since the last take (cleared), without the
-        non-finite scan of take_status (for positions the host wrote and checked itself)."""
-        b = self.strip_index
-        s = int(self.pool.status[b])
-        if s:
-            self.pool.status[b] = 0
-        return s
+    def evaluate(self, x) -> tuple[np.ndarray, float, int]:
+        """Positions x (N, 2) placed (velocities zeroed with Kelvin-Voigt viscosity, whose
+        forces see them), the forces there: (forces (N, 2), elastic + nematic energy [J/m],
+        the status flags raised, taken), in one launch."""
+        f, out = self.pool.evaluate_strip(self.strip_index, x, rest=self.pool.viscous,
+                                          take_flags=True, forces=True)
+        return f, float(out[0] + out[1]), int(round(out[2]))
 
     def set_cis(self, cis) -> None:
         self._write(self.pool.node_cis, np.broadcast_to(np.asarray(cis, dtype=np.float64),
@@ -126,9 +119,7 @@ class StripAccess:
     def chunk_report(self) -> dict:
         """The state after an advance (a dict keyed by fe/report.py's REPORT_KEYS; status as an int),
         in one kernel and scalar reads.  Clears the status flags."""
-        b = self.strip_index
-        self.pool.finish_chunk(b)
-        return self.pool.read_report(b)
+        return self.pool.finish_chunk(self.strip_index)
 
     def raise_status(self, flags: int) -> None:
         """Set status flags for the next chunk report to act on."""

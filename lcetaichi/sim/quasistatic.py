@@ -47,6 +47,10 @@ MIN_STEP_S = 1e-7
 JUMP_FRACTION = 0.25
 # A fold needs lambda below this fraction of the stage's first lambda when the steps fail.
 FOLD_FRACTION = 0.1
+# ... or the lambda^2 line reaching zero within this many radians of the first mode of the
+# last equilibrium: the snap's dynamics starts there (well inside SNAP_MIN_RADIANS, so the
+# strip cannot be taken for settled before the fold has passed).
+FOLD_WINDOW_RADIANS = 1.0
 # The nudge along the critical mode at the fold (largest nodal move, fraction of h0).
 NUDGE_FRACTION = 1e-3
 # During a snap: try Newton every this many radians of the first mode once the kinetic energy
@@ -56,8 +60,11 @@ SETTLE_KINETIC = 1e-4
 SNAP_MIN_RADIANS = 10.0
 # A generalized-alpha step of the snap moves no node by much more than this fraction of h0.
 SNAP_MOVE_FRACTION = 0.25
-# Accepted steps between checkpoints (when output.checkpoint_steps > 0).
+# Accepted steps between checkpoints (when output.checkpoint_steps > 0), and the least wall
+# time between two [s]: a checkpoint holds the whole record so far (a compressed write of
+# ~0.1 s at rows 4), which a run of a few seconds should not pay ten times.
 CHECKPOINT_EVERY = 25
+CHECKPOINT_WALL_S = 5.0
 NEWTON_TOL = 1e-6  # x mu h: the explicit solver's steady test (1e-8 moves the fold by 5e-6 s)
 # Newton iterations allowed for a stage's first equilibrium (from the laid shape, far from it)
 SETTLE_ITERATIONS = 200
@@ -81,10 +88,13 @@ class PathState:
         self.fold_stages: list = []
         self.factor = None
         self.mode = None
+        self.saved_wall = -np.inf  # perf_counter of the last checkpoint (not itself saved)
 
     def get_state(self) -> dict:
         state = {k: np.asarray(getattr(self, k)) for k in self.keys if k != "mode"}
         state["mode"] = np.zeros(0) if self.mode is None else self.mode  # inverse iteration's start
+        # where the kept tangent was taken (Newton's last iterate but one, or the equilibrium)
+        state["factor_x"] = np.zeros(0) if self.factor is None else self.factor.x
         return state
 
     def set_state(self, state: dict) -> None:
@@ -144,7 +154,8 @@ def _stage(sim, eq: Equilibrium, path: PathState, recorder, k: int, reports: lis
                         if key.startswith("qs_")})
         t0 = float(resume["stage_t0"])
         x = eng.positions()
-        path.factor = eq.factor(x, eng.cis())
+        kept = checkpoint.driver_state(resume)["qs_factor_x"]
+        path.factor = eq.factor(kept if kept.size else x, eng.cis())
     else:
         x = _settle(sim, eq, path, recorder, k, first=(k == 0))
         path.dt = min(path.dt, FIRST_STEP_TAU * scene.light.cis_lifetime) if stage.cis_fraction is None \
@@ -172,10 +183,7 @@ def _stage(sim, eq: Equilibrium, path: PathState, recorder, k: int, reports: lis
                     f"is still stable (lowest eigenvalue {path.lam:.4g} 1/s^2, "
                     f"{path.lam / path.lam_ref:.3g} of the stage's first): {eq.last_reason}; try "
                     f"dynamics.solver = \"explicit\"")
-            path.folds.append(_fold_time(sim, path))
-            path.fold_stages.append(k)
-            x = yield from _snap(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
-            path.dt = FIRST_STEP_TAU * scene.light.cis_lifetime
+            x = yield from _fold(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
             continue
         x = step
         accepted += 1
@@ -183,8 +191,13 @@ def _stage(sim, eq: Equilibrium, path: PathState, recorder, k: int, reports: lis
         recorder.stability(k, path.lam)
         if on_chunk is not None:
             on_chunk(sim, recorder)
-        if checkpoint_dir is not None and scene.output.checkpoint_steps and accepted % CHECKPOINT_EVERY == 0:
+        if (checkpoint_dir is not None and scene.output.checkpoint_steps and accepted % CHECKPOINT_EVERY == 0
+                and time.perf_counter() - path.saved_wall >= CHECKPOINT_WALL_S):
             checkpoint.save(checkpoint_dir, sim, recorder, k, t0, reports, _Saved(driver, path))
+            path.saved_wall = time.perf_counter()
+        if _at_fold(path) and _fold_time(sim, path) - sim.time < FOLD_WINDOW_RADIANS / sim.omega1:
+            # the lambda^2 line has the fold within the window: the dynamics takes it from here
+            x = yield from _fold(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
     recorder.snapshot(k)
     report = stage_report(sim, k, stage, reached, wall0, steps0)
     report["lowest_eigenvalue_per_s2"] = float(path.lam)
@@ -223,8 +236,12 @@ def _settle(sim, eq: Equilibrium, path: PathState, recorder, k: int, first: bool
 def _accept(path: PathState, eq: Equilibrium, result, cis, t: float, first_of_stage=False) -> None:
     """Count Newton's work, factorise the tangent at the equilibrium, take its lowest mode."""
     path.newton_iterations += result.iterations
-    path.tangents += result.tangents + 1
-    path.factor = eq.factor(result.x, cis)
+    path.tangents += result.tangents
+    if result.near_factor is not None:
+        path.factor = result.near_factor
+    else:
+        path.factor = eq.factor(result.x, cis)
+        path.tangents += 1
     vals, vecs = eq.lowest_modes(path.factor, 1, v0=path.mode)
     if not first_of_stage:
         path.lam_prev, path.t_prev = path.lam, t
@@ -288,12 +305,12 @@ def _reject(eng, eq: Equilibrium, x: np.ndarray, cis_old: np.ndarray, reason: st
 
 def _next_step(sim, path: PathState, dt: float, change: float) -> float:
     """The next step: from the cis change of this one (at most doubling), capped by the cis
-    lifetime and by a quarter of the predicted time to the fold."""
+    lifetime and by half the predicted time to the fold."""
     grow = 2.0 if change <= 0 else min(2.0, max(0.5, sim.scene.dynamics.cis_step / change))
     nxt = min(dt * grow, MAX_STEP_TAU * sim.scene.light.cis_lifetime)
     if np.isfinite(path.lam_prev) and path.lam < path.lam_prev and path.lam > 0:
         to_fold = _fold_time(sim, path) - sim.time
-        nxt = min(nxt, max(0.25 * to_fold, MIN_STEP_S))
+        nxt = min(nxt, max(0.5 * to_fold, MIN_STEP_S))
     return max(nxt, MIN_STEP_S)
 
 
@@ -305,6 +322,15 @@ def _fold_time(sim, path: PathState) -> float:
         return t
     slope = (lam ** 2 - path.lam_prev ** 2) / (t - path.t_prev) if t > path.t_prev else 0.0
     return t - lam ** 2 / slope if slope < 0 else t
+
+
+def _fold(sim, eq: Equilibrium, path: PathState, recorder, driver, k: int, t0: float, x, on_chunk):
+    """Record the fold and run the snap from x; the quasi-static steps restart after it."""
+    path.folds.append(_fold_time(sim, path))
+    path.fold_stages.append(k)
+    x = yield from _snap(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
+    path.dt = FIRST_STEP_TAU * sim.scene.light.cis_lifetime
+    return x
 
 
 def _at_fold(path: PathState) -> bool:
