@@ -45,7 +45,7 @@ from lcetaichi.sim.sweep.table import POINTS_DIR
 
 __all__ = ["DEFAULT_SOLVER_OVERRIDE", "DEFAULT_COARSE", "DEFAULT_TOL_FRACTION", "FORMAT",
            "THRESHOLD_FILE", "DEFAULT_ROOT", "Crossing", "find_crossings", "outcome_of",
-           "outcome_text", "report", "run_threshold", "register"]
+           "outcome_text", "report", "run_threshold", "search_spec", "SPEC_FIELDS", "register"]
 
 # The --set that every threshold run gets first (before the user's own --set, which can
 # override it): thresholds come from quasi-static runs (SPEC section 7: the snap of an explicit
@@ -212,6 +212,22 @@ def _prepare_folder(out: Path, force: bool) -> None:
         raise SweepError(f"{out} exists and is not a threshold folder: choose another --out")
 
 
+# The fields of threshold.json that say which search it holds (`search_spec`)
+SPEC_FIELDS = ("scene", "key", "range", "coarse", "tol", "integer", "preset", "overrides")
+
+
+def search_spec(defn: SweepDefinition, lo: float, hi: float, *, coarse: int = DEFAULT_COARSE,
+                tol: float | None = None, integer: bool = False) -> dict:
+    """What identifies the search `run_threshold` makes with these arguments: SPEC_FIELDS as
+    its threshold.json writes them (``tol`` None: the default, DEFAULT_TOL_FRACTION of the
+    range; ``coarse``: the number of distinct coarse values)."""
+    lo, hi = (lo, hi) if integer else (float(lo), float(hi))
+    return {"scene": str(defn.scene), "key": defn.keys[0], "range": [lo, hi],
+            "coarse": len(_coarse_values(lo, hi, coarse, integer)),
+            "tol": (hi - lo) * DEFAULT_TOL_FRACTION if tol is None else tol, "integer": integer,
+            "preset": defn.preset, "overrides": list(defn.sets)}
+
+
 def run_threshold(defn: SweepDefinition, lo: float, hi: float, out_dir: str | Path, *,
                   coarse: int = DEFAULT_COARSE, tol: float | None = None, integer: bool = False,
                   workers: int = 1, threads: int | None = None, force: bool = False,
@@ -224,14 +240,12 @@ def run_threshold(defn: SweepDefinition, lo: float, hi: float, out_dir: str | Pa
 
     out = Path(out_dir)
     _prepare_folder(out, force)
-    lo, hi = (lo, hi) if integer else (float(lo), float(hi))
-    tol = (hi - lo) * DEFAULT_TOL_FRACTION if tol is None else tol
+    spec = search_spec(defn, lo, hi, coarse=coarse, tol=tol, integer=integer)
+    lo, hi = spec["range"]
+    tol = spec["tol"]
     values = _coarse_values(lo, hi, coarse, integer)
-    key = defn.keys[0]
     record: dict[str, Any] = {
-        "format": FORMAT, "status": "running", "scene": str(defn.scene), "key": key,
-        "range": [lo, hi], "coarse": len(values), "tol": tol, "integer": integer,
-        "preset": defn.preset, "overrides": list(defn.sets), "arch": defn.arch,
+        "format": FORMAT, "status": "running", **spec, "arch": defn.arch,
         "points": [], "crossings": [], "wall_s": 0.0,
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "lcetaichi": __version__}
     t0 = time.perf_counter()
