@@ -24,7 +24,7 @@ from lcetaichi.errors import LceError
 # at every start, so they must import heavy dependencies (Taichi) inside their commands. A module
 # that does not exist (yet) is skipped.
 EXTRA_COMMANDS: list[str] = ["lcetaichi.sim.freestrip", "lcetaichi.analytic.cli", "lcetaichi.io.extract",
-                             "lcetaichi.io.render", "lcetaichi.sim.sweep.cli", "lcetaichi.sim.sweep.threshold",
+                             "lcetaichi.io.render", "lcetaichi.sim.sweep.cli", "lcetaichi.sim.sweep.boundary",
                              "lcetaichi.tools.bench"]
 
 EXIT_ERROR = 2

@@ -16,6 +16,8 @@ file, or a sweep definition file that names a scene and carries its grid (docs/s
     cli.py         ``lcetaichi sweep`` and ``lcetaichi sweep plot DIR``
     threshold.py   ``lcetaichi threshold``: where the outcome changes along one key (bisection
                    of sweep points)
+    boundary.py    ``lcetaichi threshold ... --across``: a boundary, one threshold search per
+                   value of a second key (boundary.json)
 
 Nothing here imports Taichi, Dask or matplotlib at import time.
 """

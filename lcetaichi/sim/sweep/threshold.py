@@ -20,6 +20,10 @@ The folder (``--out``, default runs/thresholds/<scene>_<key>):
                      after every point
     points/NNNN_KEY=VALUE/   each run's folder (summary.json, trajectory.npz), NNNN in the
                      order the points ran
+
+``--across KEY2=A2:B2:STEP`` traces a boundary instead: one such search, in one such folder, for
+every value of a second key (lcetaichi.sim.sweep.boundary, which registers the command with
+that option; this module does not import it).
 """
 
 from __future__ import annotations
@@ -396,7 +400,9 @@ def _from_json(outcome: dict | None) -> tuple | None:
     return None if outcome is None else (outcome["snapped"], outcome["final_state"])
 
 
-def _cmd_threshold(args: argparse.Namespace) -> int:
+def _search_options(args: argparse.Namespace) -> tuple[Any, Any, int, float | None, int, int | None]:
+    """The command's numbers, read and checked: (A, B, coarse values, tol or None, workers,
+    threads or None)."""
     coarse = _count(args.coarse, "--coarse", None, 2)
     workers = _count(args.workers, "--workers", 1, 1)
     threads = _count(args.threads, "--threads", None, 1)
@@ -407,6 +413,11 @@ def _cmd_threshold(args: argparse.Namespace) -> int:
             tol = parse_number(args.tol, "--tol", above=0)
         except ArgumentError as e:
             raise SweepError(str(e)) from None
+    return a, b, n, tol, workers, threads
+
+
+def _cmd_threshold(args: argparse.Namespace) -> int:
+    a, b, n, tol, workers, threads = _search_options(args)
     defn, integer = _definition(args, a, b)
     key = defn.keys[0]
     out = Path(args.out) if args.out else DEFAULT_ROOT / f"{defn.scene.stem}_{key}"
@@ -429,8 +440,9 @@ def _cmd_threshold(args: argparse.Namespace) -> int:
     return 1 if record["failed"] else 0
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``threshold`` to a top-level ``add_subparsers()``."""
+def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``threshold`` to a top-level ``add_subparsers()``; returns its parser (to which
+    lcetaichi.sim.sweep.boundary adds ``--across``)."""
     p = subparsers.add_parser(
         "threshold", help="find where a scene's outcome changes as one key varies",
         usage=USAGE,
@@ -461,8 +473,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", metavar="N",
                    help="Taichi CPU threads per worker process, >= 1 (default: cores // workers)")
     p.add_argument("--out", metavar="DIR",
-                   help=f"output folder (default: {DEFAULT_ROOT}/<scene>_<KEY>)")
-    p.add_argument("--force", action="store_true", help="start over in an --out that holds a search")
+                   help=f"output folder (default: {DEFAULT_ROOT}/<scene>_<KEY>; with --across: "
+                        f"{DEFAULT_ROOT}/<scene>_<KEY>_across_<leaf of KEY2>)")
+    p.add_argument("--force", action="store_true",
+                   help="start over in an --out that holds a search (with --across: rerun the "
+                        "values whose folders hold a different search; finished ones of the "
+                        "same search are still reused)")
     p.add_argument("--arch", choices=("cpu", "gpu"), default="cpu", help="Taichi backend (cpu)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_threshold)
+    return p
