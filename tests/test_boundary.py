@@ -1,6 +1,7 @@
 """``lcetaichi threshold ... --across``: a boundary traced with synthetic runs (no FE: the
 threshold module's run_point replaced), its coarse-to-fine order, boundary.json, the reuse of
-finished value folders after an interruption, the refusal of a folder with another search."""
+finished value folders after an interruption, the refusal of a folder with another search,
+and ``lcetaichi sweep plot --boundary`` drawing the crossings as error bars."""
 
 import json
 from pathlib import Path
@@ -8,11 +9,13 @@ from pathlib import Path
 import pytest
 
 from lcetaichi.cli import main
-from lcetaichi.sim.sweep import threshold
+from lcetaichi.sim.sweep import boundary, threshold
 from lcetaichi.sim.sweep.boundary import (BOUNDARY_FILE, across_values, coarse_to_fine,
                                           parse_across, trace_boundary, value_folder)
-from lcetaichi.sim.sweep.definition import load_definition
+from lcetaichi.sim.sweep.definition import load_definition, write_definition
 from lcetaichi.sim.sweep.grid import Axis, SweepError
+from lcetaichi.sim.sweep.plot import plot_sweep
+from lcetaichi.sim.sweep.table import ResultsTable
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "scenes" / "aperture-300um-45mW.toml"
@@ -204,3 +207,80 @@ def test_cli_across_prints_a_line_per_value(tmp_path, fake, monkeypatch, capsys)
     assert cli("stages.1.widht_um=100:200:50") == 2
     assert "widht_um" in capsys.readouterr().err
     assert len(fake.calls) == n
+
+
+def _sweep_folder(tmp_path):
+    """The shipped aperture sweep with a hand-written finished table (no FE)."""
+    defn = load_definition(ROOT / "scenes" / "sweep-aperture.toml")
+    out = tmp_path / "sweep"
+    write_definition(out, defn)
+    table = ResultsTable(out / "results.csv", defn.columns())
+    table.rewrite([])
+    for p in defn.points():
+        i, w = p.values[KEY], p.values[ACROSS]
+        table.append({**p.values, "index": p.index, "point": p.folder, "mask": "aperture",
+                      "status": "completed", "intensity_mW_cm2": i, "width_um": w,
+                      "snapped": snaps(w, i), "wall_s": 1.0})
+    return out
+
+
+def test_sweep_plot_draws_the_boundary(tmp_path, fake, capsys):
+    trace = tmp_path / "trace"
+    _trace(trace)
+    sweep = _sweep_folder(tmp_path)
+    res = plot_sweep(sweep, tmp_path / "plot", boundaries=[trace])
+    assert (tmp_path / "plot" / "phase.png").stat().st_size > 1000
+    (b,) = res["report"]["boundaries"]
+    assert b["label"] == "FE boundary (quasi-static)" and b["orientation"] == "horizontal"
+    assert [x["value"] for x in b["bars"]] == WIDTHS[1:-1]  # one crossing each, 150..450
+    assert b["drawn"] == {"bars": 7, "lines": 1}  # 7 error bars; one line joins the 7 midpoints
+    assert [p[1] for p in b["lines"][0]] == WIDTHS[1:-1]
+    assert [p[0] for p in b["lines"][0]] == [x["mid"] for x in b["bars"]]
+    # in the figure: an error-bar container of 7 horizontal bars at the widths, in the legend
+    ax = res["figure"].axes[0]
+    (container,) = ax.containers
+    segments = container.lines[2][0].get_segments()
+    assert len(segments) == 7
+    for seg, bar in zip(segments, b["bars"]):
+        (x0, y0), (x1, y1) = seg
+        assert y0 == y1 == bar["value"] and (x0, x1) == pytest.approx((bar["low"], bar["high"]))
+    assert "FE boundary (quasi-static)" in [t.get_text() for t in ax.get_legend().get_texts()]
+    assert json.loads((tmp_path / "plot" / "phase.json").read_text())["boundaries"][0]["drawn"] == b["drawn"]
+    # the command line, and a boundary whose keys are not the plot's axes
+    assert main(["sweep", "plot", str(sweep), "--boundary", str(trace)]) == 0
+    assert "7 crossings drawn" in capsys.readouterr().err
+    other = json.loads((trace / BOUNDARY_FILE).read_text())
+    other["across"] = "strip.prestrain"
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / BOUNDARY_FILE).write_text(json.dumps(other))
+    with pytest.raises(SweepError, match="traces stages.1.intensity_mW_cm2 across strip.prestrain"):
+        plot_sweep(sweep, tmp_path / "plot", boundaries=[tmp_path / "other"])
+    with pytest.raises(SweepError, match="not a boundary trace folder"):
+        plot_sweep(sweep, tmp_path / "plot", boundaries=[tmp_path / "plot"])
+    assert main(["sweep", str(SCENE), "--boundary", str(trace)]) == 2
+    assert "--boundary belong to lcetaichi sweep plot" in capsys.readouterr().err
+
+
+def test_plot_joins_only_neighbours_with_the_same_count_and_swaps_axes(tmp_path, fake):
+    """A trace of the width across the intensity (vertical bars), one value with two crossings
+    between values with one: lines join only the runs of equal counts."""
+    trace = tmp_path / "trace"
+    results = []
+    for v, brackets in [(20.0, [(290.0, 310.0)]), (40.0, [(250.0, 260.0)]),
+                        (60.0, [(200.0, 210.0), (400.0, 410.0)]), (80.0, [(150.0, 160.0)]),
+                        (100.0, [(140.0, 150.0)]), (120.0, [])]:
+        results.append({"value": v, "folder": f"intensity_mW_cm2={v:g}", "status": "finished",
+                        "crossings": [{"low": lo, "high": hi} for lo, hi in brackets]})
+    results.append({"value": 140.0, "folder": "intensity_mW_cm2=140", "status": "pending",
+                    "crossings": []})
+    (trace).mkdir()
+    (trace / BOUNDARY_FILE).write_text(json.dumps({
+        "format": boundary.FORMAT, "key": ACROSS, "across": KEY, "status": "running",
+        "overrides": ["dynamics.solver=explicit"], "results": results}))
+    res = plot_sweep(_sweep_folder(tmp_path), tmp_path / "plot", boundaries=[trace])
+    (b,) = res["report"]["boundaries"]
+    assert b["orientation"] == "vertical" and b["label"] == "FE boundary (explicit)"
+    assert len(b["bars"]) == 6 and b["drawn"]["bars"] == 6
+    assert [[p[0] for p in line] for line in b["lines"]] == [[20.0, 40.0], [80.0, 100.0]]
+    (x0, y0), (x1, y1) = res["figure"].axes[0].containers[0].lines[2][0].get_segments()[0]
+    assert x0 == x1 == 20.0 and (y0, y1) == (290.0, 310.0)

@@ -12,7 +12,8 @@ file, or a sweep definition file that names a scene and carries its grid (docs/s
     points.py      run_point / run_points: one point or a batch; the thread that owns Taichi
     executors.py   local worker processes and Dask
     runner.py      run_sweep: resume, the table as points end, progress
-    plot.py        plot_sweep: the phase diagram, with the beam model's boundary overlaid
+    plot.py        plot_sweep: the phase diagram, with the beam model's boundary and boundary
+                   traces overlaid
     cli.py         ``lcetaichi sweep`` and ``lcetaichi sweep plot DIR``
     threshold.py   ``lcetaichi threshold``: where the outcome changes along one key (bisection
                    of sweep points)

@@ -1,8 +1,8 @@
 """``lcetaichi sweep``: run a scene over a grid of values, or plot a sweep folder's phase diagram.
 
 ``lcetaichi sweep SCENE --grid KEY=A:B:N --grid KEY=v1,v2 ...`` runs the cartesian product of
-the axes (lcetaichi.sim.sweep.runner); ``lcetaichi sweep plot DIR [--analytic]`` draws the phase
-diagram (lcetaichi.sim.sweep.plot).  ``register(subparsers)`` adds the command to lcetaichi.cli.
+the axes (lcetaichi.sim.sweep.runner); ``lcetaichi sweep plot DIR [--analytic] [--boundary
+TRACE_DIR]...`` draws the phase diagram (lcetaichi.sim.sweep.plot).  ``register(subparsers)`` adds the command to lcetaichi.cli.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ __all__ = ["register", "USAGE"]
 
 USAGE = ("lcetaichi sweep SCENE [--grid KEY=A:B:N | KEY=v1,v2,...]... [--preset NAME] "
          "[--set KEY=VALUE]... [--workers N | --scheduler ADDRESS] [--out DIR] [--resume] "
-         "[--force]\n       lcetaichi sweep plot DIR [--analytic] [--out DIR]")
+         "[--force]\n       lcetaichi sweep plot DIR [--analytic] [--boundary TRACE_DIR]... [--out DIR]")
 
 _RUN_ONLY = ("grid", "set", "preset", "workers", "batch", "threads", "scheduler", "resume", "retry_failed",
              "force", "render")
@@ -53,8 +53,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.dir is not None:
         raise SweepError(f"unexpected argument {args.dir!r} (lcetaichi sweep SCENE takes one file; "
                          f"did you mean lcetaichi sweep plot DIR?)")
-    if args.analytic or args.resolution is not None:
-        raise SweepError("--analytic and --resolution belong to lcetaichi sweep plot DIR")
+    if args.analytic or args.resolution is not None or args.boundary:
+        raise SweepError("--analytic, --resolution and --boundary belong to lcetaichi sweep plot DIR")
     if args.workers is not None and args.scheduler:
         raise SweepError("--workers sets local worker processes; with --scheduler the cluster's "
                          "workers run the points")
@@ -83,9 +83,12 @@ def _cmd_plot(args: argparse.Namespace) -> int:
              if getattr(args, n) not in (None, False, [])]
     if given:
         raise SweepError(f"{', '.join(given)}: not an option of lcetaichi sweep plot DIR")
-    res = plot_sweep(args.dir, args.out, analytic=args.analytic, resolution=args.resolution or 31)
+    res = plot_sweep(args.dir, args.out, analytic=args.analytic, resolution=args.resolution or 31,
+                     boundaries=args.boundary)
     counts = ", ".join(f"{n} {o}" for o, n in sorted(res["counts"].items()))
-    print(f"{counts}; wrote {res['files']['png']} (+ phase.json, phase.csv)", file=sys.stderr)
+    drawn = "".join(f"; {b['folder']}: {len(b['bars'])} crossings drawn"
+                    for b in res["report"]["boundaries"])
+    print(f"{counts}{drawn}; wrote {res['files']['png']} (+ phase.json, phase.csv)", file=sys.stderr)
     return 0
 
 
@@ -129,4 +132,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="plot: overlay the beam model's snap region (lcetaichi.analytic)")
     p.add_argument("--resolution", metavar="N",
                    help="plot --analytic: beam-model grid N x N, N from 2 to 500 (default 31)")
+    p.add_argument("--boundary", metavar="TRACE_DIR", action="append", default=[],
+                   help="plot: overlay the crossings of a boundary trace (a folder of lcetaichi "
+                        "threshold ... --across, its KEY and KEY2 the plot's axes) as error "
+                        "bars (repeatable)")
     p.set_defaults(func=_cmd_sweep)

@@ -1,12 +1,16 @@
-"""The phase diagram of a sweep folder: ``lcetaichi sweep plot DIR [--analytic]``.
+"""The phase diagram of a sweep folder: ``lcetaichi sweep plot DIR [--analytic]
+[--boundary TRACE_DIR]...``.
 
 Snapped / stayed / failed / pending points over the two swept keys, with the beam model's
-(lcetaichi.analytic) snap region overlaid on request.  matplotlib is imported inside.
+(lcetaichi.analytic) snap region and the crossings of boundary traces (``lcetaichi threshold
+... --across``, lcetaichi.sim.sweep.boundary) overlaid on request.  matplotlib is imported
+inside.
 """
 
 from __future__ import annotations
 
 import io
+import itertools
 import time
 from collections import Counter
 from pathlib import Path
@@ -125,6 +129,79 @@ def _overlay_analytic(ax, defn: SweepDefinition, x_key: str, y_key: str | None, 
     return report, initial, handle
 
 
+_BOUNDARY_COLORS = ("tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
+
+
+def _boundary_geometry(trace: dict, x_key: str, y_key: str | None, where: str) -> tuple[bool, list]:
+    """Whether a trace's search key is the plot's x axis (its brackets horizontal), and its
+    finished values in order as (value, [(low, high), ...])."""
+    key, across = trace.get("key"), trace.get("across")
+    if y_key is not None and (key, across) == (x_key, y_key):
+        horizontal = True
+    elif y_key is not None and (key, across) == (y_key, x_key):
+        horizontal = False
+    else:
+        axes = f"{x_key} (x) and {y_key} (y)" if y_key else f"{x_key} only (a 1-D sweep)"
+        raise SweepError(f"--boundary {where}: traces {key} across {across}, but the plot's axes "
+                         f"are {axes}: a boundary needs a sweep over its two keys")
+    rows = sorted((r for r in trace.get("results", []) if r.get("status") == "finished"),
+                  key=lambda r: r["value"])
+    return horizontal, [(float(r["value"]), [(float(c["low"]), float(c["high"]))
+                                             for c in r["crossings"]]) for r in rows]
+
+
+def _overlay_boundaries(ax, folders: list, x_key: str, y_key: str | None,
+                        labels: tuple) -> tuple[list[dict], list, list[float], list[float]]:
+    """Draw each trace's crossings: a bracket [low, high] as an error bar at its across value
+    (along x when the trace's key is x), the midpoints of neighbouring finished values with the
+    same number of crossings joined by lines.  Returns the report's entries, the legend handles
+    and the drawn x and y positions (for the axis limits)."""
+    from lcetaichi.sim.sweep.boundary import boundary_label, read_boundary
+
+    if any(labels):
+        raise SweepError("--boundary needs numeric sweep axes")
+    traces = [(str(f), read_boundary(f)) for f in folders]
+    names = [boundary_label(t) for _, t in traces]
+    entries, handles, xs, ys = [], [], [], []
+    for n, ((folder, trace), label) in enumerate(zip(traces, names)):
+        horizontal, rows = _boundary_geometry(trace, x_key, y_key, folder)
+        if names.count(label) > 1:
+            label = f"{label}: {Path(folder).name}"
+        color = _BOUNDARY_COLORS[n % len(_BOUNDARY_COLORS)]
+        bars = [{"value": v, "low": lo, "high": hi, "mid": 0.5 * (lo + hi)}
+                for v, brackets in rows for lo, hi in brackets]
+        mids = [b["mid"] for b in bars]
+        half = [0.5 * (b["high"] - b["low"]) for b in bars]
+        at = [b["value"] for b in bars]
+        bx, by = (mids, at) if horizontal else (at, mids)
+        drawn_bars, lines = 0, []
+        if bars:
+            err = {"xerr" if horizontal else "yerr": half}
+            container = ax.errorbar(bx, by, **err, fmt="o", ms=3, color=color, ecolor=color,
+                                    elinewidth=1.5, capsize=3, zorder=4, label=label)
+            handles.append(container)
+            drawn_bars = sum(len(c.get_segments()) for c in container.lines[2])
+        # runs of neighbouring finished values with the same number (> 0) of crossings
+        for count, group in itertools.groupby(rows, key=lambda r: len(r[1])):
+            group = list(group)
+            if count == 0 or len(group) < 2:
+                continue
+            for j in range(count):
+                line = [(0.5 * (b[j][0] + b[j][1]), v) for v, b in group]
+                lx, ly = zip(*line) if horizontal else zip(*((v, m) for m, v in line))
+                ax.plot(lx, ly, "-", color=color, lw=1.0, zorder=4)
+                lines.append([list(p) for p in zip(lx, ly)])
+        ends = [b["low"] for b in bars] + [b["high"] for b in bars]
+        xs.extend(ends if horizontal else at)
+        ys.extend(at if horizontal else ends)
+        entries.append({"folder": folder, "key": trace["key"], "across": trace["across"],
+                        "label": label, "status": trace.get("status"),
+                        "orientation": "horizontal" if horizontal else "vertical",
+                        "bars": bars, "lines": lines,
+                        "drawn": {"bars": drawn_bars, "lines": len(lines)}})
+    return entries, handles, xs, ys
+
+
 _STYLES = {"snapped": dict(marker="o", color="k", s=36),
            "stayed": dict(marker="o", facecolors="none", edgecolors="k", s=36),
            "failed": dict(marker="x", color="tab:red", s=40),
@@ -206,11 +283,14 @@ def _phase_csv(pts: list[dict], table: list[dict], x_key: str, y_key: str | None
 
 
 def plot_sweep(sweep_dir: str | Path, out_dir: str | Path | None = None, analytic: bool = False,
-               resolution: int = 31) -> dict:
+               resolution: int = 31, boundaries: list | tuple = ()) -> dict:
     """Phase diagram of a sweep folder: phase.png, phase.json and phase.csv in ``out_dir``
     (default: the sweep folder).  Snapped points are filled circles, stayed open circles,
     failed red crosses, pending grey dots; with ``analytic``, the beam model's snap region
-    (lcetaichi.analytic.phase) over the same ranges is shaded and its boundary drawn."""
+    (lcetaichi.analytic.phase) over the same ranges is shaded and its boundary drawn; each
+    folder of ``boundaries`` (a boundary trace, boundary.json) adds its crossings as error bars
+    (`_overlay_boundaries`; what was drawn is the report's "boundaries").  Returns the counts,
+    the files, the report and the matplotlib figure."""
     from matplotlib.figure import Figure
 
     from lcetaichi.io import output
@@ -229,13 +309,13 @@ def plot_sweep(sweep_dir: str | Path, out_dir: str | Path | None = None, analyti
     fig = Figure(figsize=(6.4, 4.8))
     handles = []
     report: dict[str, Any] = {"sweep": defn.name, "folder": str(sweep_dir), "x": x_key, "y": y_key,
-                              "points": table, "analytic": None}
+                              "points": table, "analytic": None, "boundaries": []}
     base = defn.base_scene or {}
     k = light_stage(base, defn.keys)
     mask = ((base.get("stages") or [{}])[k].get("mask") if k is not None and k < len(base.get("stages") or [])
             else None)
     initial = (base.get("strip") or {}).get("initial")
-    if y_key is None and not analytic:  # 1-D: outcome and snap time against the swept value
+    if y_key is None and not analytic and not boundaries:  # 1-D: outcome and snap time
         ax = _draw_1d(fig, table, done, (x_key, xs, x_labels), mask)
     else:
         ax = fig.add_subplot()
@@ -243,8 +323,13 @@ def plot_sweep(sweep_dir: str | Path, out_dir: str | Path | None = None, analyti
             report["analytic"], initial, handle = _overlay_analytic(ax, defn, x_key, y_key, xs,
                                                                     ys, resolution, out)
             handles.append(handle)
+        bx, by = [], []
+        if boundaries:
+            report["boundaries"], more, bx, by = _overlay_boundaries(
+                ax, list(boundaries), x_key, y_key, (x_labels, y_labels))
+            handles.extend(more)
         _draw_points(ax, table, handles)
-        _label_axes(ax, ((x_key, xs, x_labels), (y_key, ys, y_labels)), mask)
+        _label_axes(ax, ((x_key, xs + bx, x_labels), (y_key, ys + by, y_labels)), mask)
     title = defn.name + (f": {mask}" if mask else "") + (f", start {initial}" if initial else "")
     ax.set_title(title)
     buf = io.BytesIO()
@@ -257,4 +342,4 @@ def plot_sweep(sweep_dir: str | Path, out_dir: str | Path | None = None, analyti
              "csv": str(out / "phase.csv")}
     if analytic:
         files["analytic_csv"] = str(out / "phase_analytic.csv")
-    return {"counts": dict(counts), "files": files, "report": report}
+    return {"counts": dict(counts), "files": files, "report": report, "figure": fig}
