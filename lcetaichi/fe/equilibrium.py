@@ -346,12 +346,21 @@ class Equilibrium:
                 self._failed_reason = "Newton: " + _status_reason(status) + " along every step tried"
             elif admissible is not None and not admissible(trial):
                 self._failed_reason = "Newton: every step tried leaves the basin of the initial state"
-            elif et <= energy + 1e-4 * alpha * slope or (abs(et - energy) < noise
-                                                        and self.residual_of(ft) < res0):
+            elif _accept_step(et, energy, 1e-4 * alpha * slope, noise, self.residual_of(ft) < res0):
                 return trial, ft, et
             alpha *= 0.5
         self.evaluate(x)  # leave the engine where Newton stood
         return None
+
+
+def _accept_step(new: float, old: float, armijo: float, noise: float, residual_fell: bool) -> bool:
+    """A line-search point: it lowers the merit by Armijo's share (armijo < 0) of the slope,
+    by more than the merit's round-off; within round-off the merit cannot tell (near a
+    converged state the decrement is far below it, and a step that "lowers" it by noise may
+    walk along a soft mode to another equilibrium), so the residual must fall instead."""
+    if abs(new - old) <= noise:
+        return residual_fell
+    return new <= old + armijo
 
 
 def _status_reason(status: int) -> str:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lcetaichi.fe.equilibrium import Equilibrium, _status_reason
+from lcetaichi.fe.equilibrium import Equilibrium, _accept_step, _status_reason
 
 
 # Newton's step may be halved this often; a shorter step than that means the tangent no longer
@@ -152,8 +152,8 @@ class GeneralizedAlpha:
             trial = at(now.x1 + alpha * dx)
             if trial.status:
                 self.reason = "generalized-alpha: " + _status_reason(trial.status) + " along every step tried"
-            elif trial.merit <= now.merit + 1e-4 * alpha * slope or (
-                    abs(trial.merit - now.merit) < noise and eq.residual_of(trial.R) < res0):
+            elif _accept_step(trial.merit, now.merit, 1e-4 * alpha * slope, noise,
+                              eq.residual_of(trial.R) < res0):
                 self.reason = ""
                 return trial
             alpha *= 0.5

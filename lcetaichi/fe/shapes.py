@@ -11,8 +11,6 @@ An optional small antisymmetric component breaks the left-right symmetry.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import brentq
-from scipy.special import j0
 
 from lcetaichi.fe.mesh import StripMesh
 
@@ -21,6 +19,8 @@ def mode_amplitude(prestrain: float) -> float:
     """Slope amplitude A with J0(A) = 1 - prestrain (first zero of J0 is at 2.405)."""
     if prestrain <= 0.0:
         return 0.0
+    from scipy.optimize import brentq  # here: scipy.optimize costs ~0.5 s of every run's start
+    from scipy.special import j0
     return float(brentq(lambda a: j0(a) - (1.0 - prestrain), 0.0, 2.4048))
 
 

@@ -59,7 +59,7 @@ class Dynamics:
     max_steady: float | None  # cap on a "steady" stage, s; None = no cap
     solver: str = "explicit"  # "explicit" | "quasistatic"
     snap_integrator: str = "implicit"  # quasi-static snaps: "implicit" (generalized-alpha) | "explicit"
-    snap_step_rad: float = 0.25  # implicit snap step, radians of the first mode
+    snap_step_rad: float = 1.0  # implicit snap step (the longest), radians of the first mode
     cis_step: float = 0.02  # quasi-static step: largest change of a node's cis fraction
 
 

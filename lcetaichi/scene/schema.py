@@ -69,7 +69,7 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         # the quasi-static solver's snaps: generalized-alpha on the tangent, or the explicit
         # engine; the implicit step in radians of the first mode (docs/performance.md)
         Key("snap_integrator", "snap_integrator", Choice(["implicit", "explicit"]), "implicit"),
-        Key("snap_step_rad", "snap_step_rad", Number(gt=0, le=5), 0.25),
+        Key("snap_step_rad", "snap_step_rad", Number(gt=0, le=5), 1.0),
         # the quasi-static step: the largest change of any node's cis fraction in one step
         Key("cis_step", "cis_step", Number(gt=0, le=0.5), 0.02),
     ),

@@ -45,8 +45,10 @@ MIN_STEP_S = 1e-7
 # A step whose equilibrium lies farther than this (fraction of h0, any node) from the last one
 # jumped to another branch: rejected.
 JUMP_FRACTION = 0.25
-# A fold needs lambda below this fraction of the stage's first lambda when the steps fail.
+# A fold needs lambda below this fraction of the stage's first lambda when the steps fail,
+# or the lambda^2 line reaching zero within this many MIN_STEP_S of the last equilibrium.
 FOLD_FRACTION = 0.1
+FOLD_NEAR_STEPS = 10
 # ... or the lambda^2 line reaching zero within this many radians of the first mode of the
 # last equilibrium: the snap's dynamics starts there (well inside SNAP_MIN_RADIANS, so the
 # strip cannot be taken for settled before the fold has passed).
@@ -89,6 +91,7 @@ class PathState:
         self.factor = None
         self.mode = None
         self.saved_wall = -np.inf  # perf_counter of the last checkpoint (not itself saved)
+        self.unstable = None  # the last step's unstable equilibrium nearby (its Factor), if any
 
     def get_state(self) -> dict:
         state = {k: np.asarray(getattr(self, k)) for k in self.keys if k != "mode"}
@@ -177,7 +180,15 @@ def _stage(sim, eq: Equilibrium, path: PathState, recorder, k: int, reports: lis
             if dt > MIN_STEP_S:
                 path.dt = 0.25 * dt
                 continue
-            if not _at_fold(path):
+            if not _at_fold(sim, path) and path.unstable is not None:
+                # within MIN_STEP_S the branch turns unstable although the tracked lowest mode
+                # is far from zero: another mode has crossed (a bifurcation, e.g. the loss of
+                # the mirror symmetry); the snap starts along that mode, the fold is now
+                path.mode = eq.lowest_modes(path.unstable, 1)[1][:, 0]
+                path.lam_prev, path.unstable = np.nan, None
+                x = yield from _fold(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
+                continue
+            if not _at_fold(sim, path):
                 raise RunError(
                     f"quasi-static: no equilibrium at t = {sim.time + dt:.6g} s although the strip "
                     f"is still stable (lowest eigenvalue {path.lam:.4g} 1/s^2, "
@@ -195,7 +206,7 @@ def _stage(sim, eq: Equilibrium, path: PathState, recorder, k: int, reports: lis
                 and time.perf_counter() - path.saved_wall >= CHECKPOINT_WALL_S):
             checkpoint.save(checkpoint_dir, sim, recorder, k, t0, reports, _Saved(driver, path))
             path.saved_wall = time.perf_counter()
-        if _at_fold(path) and _fold_time(sim, path) - sim.time < FOLD_WINDOW_RADIANS / sim.omega1:
+        if _at_fold(sim, path) and _fold_time(sim, path) - sim.time < FOLD_WINDOW_RADIANS / sim.omega1:
             # the lambda^2 line has the fold within the window: the dynamics takes it from here
             x = yield from _fold(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
     recorder.snapshot(k)
@@ -254,6 +265,7 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
     eng = sim.engine
     cis_old = eng.cis()
     t_old = sim.time_mech
+    path.unstable = None
     driver.before_chunk(t_old - t0, dt)
     cis = eng.cis()
     change = float(np.max(np.abs(cis - cis_old))) if cis.size else 0.0
@@ -284,6 +296,8 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
         reason = (f"the equilibrium found is unstable ({path.factor.negative} negative "
                   f"eigenvalues)" if path.factor.negative else
                   f"the equilibrium found lies {move * 1e6:.3g} um away (another branch)")
+        if path.factor.negative and move <= JUMP_FRACTION * sim.mesh.thickness:
+            path.unstable = path.factor  # the branch goes on, unstable: stability is lost here
         path.factor, path.mode, path.lam, path.lam_prev, path.t_prev = old
         path.newton_iterations -= result.iterations
         return _reject(eng, eq, x, cis_old, reason)
@@ -333,8 +347,14 @@ def _fold(sim, eq: Equilibrium, path: PathState, recorder, driver, k: int, t0: f
     return x
 
 
-def _at_fold(path: PathState) -> bool:
-    return not np.isfinite(path.lam_ref) or path.lam < FOLD_FRACTION * path.lam_ref
+def _at_fold(sim, path: PathState) -> bool:
+    """lambda has fallen below FOLD_FRACTION of the stage's first, or the lambda^2 line of a
+    falling lambda reaches zero within FOLD_NEAR_STEPS minimum steps (a fold approached fast:
+    lambda can fall from 0.7 of the first to zero within microseconds)."""
+    if not np.isfinite(path.lam_ref) or path.lam < FOLD_FRACTION * path.lam_ref:
+        return True
+    falling = np.isfinite(path.lam_prev) and path.lam < path.lam_prev
+    return bool(falling and _fold_time(sim, path) - sim.time < FOLD_NEAR_STEPS * MIN_STEP_S)
 
 
 def _snap(sim, eq: Equilibrium, path: PathState, recorder, driver, k: int, t0: float, x, on_chunk):
