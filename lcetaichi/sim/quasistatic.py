@@ -39,7 +39,7 @@ from lcetaichi.sim.drivers import make_driver
 
 # The step's bounds [s] (its size follows dynamics.cis_step, the largest change of any node's
 # cis fraction in one step).
-MAX_STEP_TAU = 0.05  # of the cis lifetime: the light sees the geometry of the step's start
+MAX_STEP_TAU = 0.1  # of the cis lifetime (0.05: 8 % more steps, the same fold and snap)
 FIRST_STEP_TAU = 1e-3
 MIN_STEP_S = 1e-7
 # A step whose equilibrium lies farther than this (fraction of h0, any node) from the last one
