@@ -5,6 +5,8 @@
     python benchmarks/quasistatic.py mesh OUT          # quasi-static rows 2, 3, 4, 6
     python benchmarks/quasistatic.py timing OUT        # time to answer, end to end, render off
     python benchmarks/quasistatic.py table OUT         # print the markdown tables of OUT/*.json
+    ... --explicit-from DIR    # equivalence / rlimit: the explicit rows of an earlier OUT (the
+                               # explicit solver unchanged since), only the quasi-static ones run
 
 Every run goes through the CLI (`python -m lcetaichi run ... --quiet`), one at a time, and is
 timed as a whole process (Taichi start and kernel compilation included).  Results go to
@@ -86,20 +88,33 @@ def save(out: Path, part: str, rows: list) -> None:
     (out / f"{part}.json").write_text(json.dumps(rows, indent=1))
 
 
-def part_equivalence(out: Path) -> None:
+def earlier(explicit_from: Path | None, part: str, keep) -> list:
+    """The rows of an earlier OUT's part that `keep` selects (none without explicit_from)."""
+    if explicit_from is None:
+        return []
+    return [r for r in json.loads((explicit_from / f"{part}.json").read_text()) if keep(r)]
+
+
+def part_equivalence(out: Path, explicit_from: Path | None = None) -> None:
+    old = {r["scene"]: r for r in earlier(explicit_from, "equivalence", lambda r: r["mode"] == "explicit")}
     rows = []
     for scene in SCENES:
         for mode, args in (("explicit", []), ("quasistatic", QS)):
-            row = run(scene, out / "runs" / f"{scene.stem}-{mode}", "--preset", "draft", *args)
+            if mode == "explicit" and scene.stem in old:
+                row = old[scene.stem]
+            else:
+                row = run(scene, out / "runs" / f"{scene.stem}-{mode}", "--preset", "draft", *args)
             row["mode"] = mode
             rows.append(row)
             save(out, "equivalence", rows)
 
 
-def part_rlimit(out: Path) -> None:
-    rows = []
+def part_rlimit(out: Path, explicit_from: Path | None = None) -> None:
+    rows = earlier(explicit_from, "rlimit", lambda r: isinstance(r["R"], int))
     base = ["--preset", "draft"]
     for R in (150, 300, 600):
+        if any(r["R"] == R for r in rows):
+            continue
         row = run(HEADLINE, out / "runs" / f"rlimit-R{R}", *base, "--set", f"light.time_scale={R}")
         row["R"] = R
         rows.append(row)
@@ -180,6 +195,8 @@ def main() -> None:
     parser.add_argument("part", choices=["equivalence", "rlimit", "mesh", "timing", "table", "all",
                                          "redo-drift"])
     parser.add_argument("out", type=Path)
+    parser.add_argument("--explicit-from", type=Path, metavar="DIR",
+                        help="equivalence / rlimit: reuse the explicit rows of an earlier OUT")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     parts = {"equivalence": part_equivalence, "rlimit": part_rlimit, "mesh": part_mesh,
@@ -194,7 +211,10 @@ def main() -> None:
             parts[name](args.out)
         print_tables(args.out)
     else:
-        parts[args.part](args.out)
+        if args.part in ("equivalence", "rlimit"):
+            parts[args.part](args.out, args.explicit_from)
+        else:
+            parts[args.part](args.out)
         print_tables(args.out)
 
 
