@@ -92,6 +92,7 @@ class PathState:
         self.mode = None
         self.saved_wall = -np.inf  # perf_counter of the last checkpoint (not itself saved)
         self.unstable = None  # the last step's unstable equilibrium nearby (its Factor), if any
+        self.jumped = False  # the last step's Newton landed farther than JUMP_FRACTION h0
 
     def get_state(self) -> dict:
         state = {k: np.asarray(getattr(self, k)) for k in self.keys if k != "mode"}
@@ -180,12 +181,17 @@ def _stage(sim, eq: Equilibrium, path: PathState, recorder, k: int, reports: lis
             if dt > MIN_STEP_S:
                 path.dt = 0.25 * dt
                 continue
-            if not _at_fold(sim, path) and path.unstable is not None:
+            if not _at_fold(sim, path) and (path.unstable is not None or path.jumped):
                 # within MIN_STEP_S the branch turns unstable although the tracked lowest mode
-                # is far from zero: another mode has crossed (a bifurcation, e.g. the loss of
-                # the mirror symmetry); the snap starts along that mode, the fold is now
-                path.mode = eq.lowest_modes(path.unstable, 1)[1][:, 0]
-                path.lam_prev, path.unstable = np.nan, None
+                # is far from zero (another mode has crossed: a bifurcation, e.g. the loss of
+                # the mirror symmetry; the snap starts along that mode), or Newton lands on an
+                # equilibrium far away (the basin has shrunk to nothing: at wide apertures
+                # and high intensity the lowest mode's energy turns cubic within ~40 nm).
+                # Either way the branch ends here: the dynamics takes over (and hands back
+                # if the strip settles close by)
+                if path.unstable is not None:
+                    path.mode = eq.lowest_modes(path.unstable, 1)[1][:, 0]
+                path.lam_prev, path.unstable, path.jumped = np.nan, None, False
                 x = yield from _fold(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
                 continue
             if not _at_fold(sim, path):
@@ -265,7 +271,7 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
     eng = sim.engine
     cis_old = eng.cis()
     t_old = sim.time_mech
-    path.unstable = None
+    path.unstable, path.jumped = None, False
     driver.before_chunk(t_old - t0, dt)
     cis = eng.cis()
     change = float(np.max(np.abs(cis - cis_old))) if cis.size else 0.0
@@ -298,6 +304,7 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
                   f"the equilibrium found lies {move * 1e6:.3g} um away (another branch)")
         if path.factor.negative and move <= JUMP_FRACTION * sim.mesh.thickness:
             path.unstable = path.factor  # the branch goes on, unstable: stability is lost here
+        path.jumped = move > JUMP_FRACTION * sim.mesh.thickness
         path.factor, path.mode, path.lam, path.lam_prev, path.t_prev = old
         path.newton_iterations -= result.iterations
         return _reject(eng, eq, x, cis_old, reason)
