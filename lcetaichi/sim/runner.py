@@ -186,7 +186,8 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
         "energies_J_per_m": energies,
         "energy_density_mJ_cm3": {k: v / volume * 1e-3 for k, v in energies.items()},
         "stages": reports, "steps": sim.steps, "wall_s": wall,
-        "time_step_s": sim.dt, "time_step_limit_s": sim.stability["dt_limit"],
+        "time_step_s": sim.dt if np.isfinite(sim.dt) else None,  # null: no explicit step taken
+        "time_step_limit_s": sim.stability["dt_limit"],
         "omega1_rad_s": sim.omega1, "mech_seconds_per_second": sim.mech_per_second,
         "mesh": {"rows": mesh.ny, "elements_along": mesh.nx, "nodes": mesh.node_count,
                  "element": "Q9 (9-node quadratic quadrilateral), mean-dilatation bulk"},

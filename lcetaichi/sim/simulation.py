@@ -86,8 +86,11 @@ class Simulation:
         self.stress_scale = mat.shear_modulus * self.mesh.node_spacing
         self._lay_initial_state()
         self.warnings = []
-        self.update_time_step()
-        if scene.mesh.dt_factor > 1.0:
+        if self.quasistatic and scene.dynamics.snap_integrator != "explicit":
+            self._no_explicit_clock()
+        else:
+            self.update_time_step()
+        if scene.mesh.dt_factor > 1.0 and self.stability["dt_limit"] is not None:
             msg = (f"mesh.dt_factor = {scene.mesh.dt_factor:g} puts the time step above the "
                    f"stability limit ({self.stability['dt_limit']:.3g} s); the run will likely "
                    f"blow up: use mesh.dt_factor <= 1")
@@ -104,6 +107,14 @@ class Simulation:
         radians = self.scene.light.pass_interval_rad
         self.record_steps = max(MIN_RECORD_STEPS, int(round(radians / self.omega1 / self.dt)))
         self.restep_chunks = max(1, int(round(RESTEP_RADIANS / radians)))
+        self.spacing_at_measure = self.min_spacing(self.engine.positions())
+
+    def _no_explicit_clock(self) -> None:
+        """A quasi-static run with implicit snaps takes no explicit step: no stability limit
+        to measure (~0.2 s at rows 4), dt undefined (NaN; the summary says null)."""
+        self.stability = {"dt_limit": None}
+        self.dt = float("nan")
+        self.record_steps = self.restep_chunks = 1
         self.spacing_at_measure = self.min_spacing(self.engine.positions())
 
     def min_spacing(self, x: np.ndarray) -> float:
