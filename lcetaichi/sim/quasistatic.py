@@ -308,7 +308,7 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
         path.factor, path.mode, path.lam, path.lam_prev, path.t_prev = old
         path.newton_iterations -= result.iterations
         return _reject(eng, eq, x, cis_old, reason)
-    eq.evaluate(result.x)  # the engine at the equilibrium (its forces and energies)
+    # the engine stands at result.x: Newton evaluated it last (the report recomputes its forces)
     sim.time_mech = t_old + dt
     path.x_prev, path.dt_prev = x, dt
     path.newton_steps += 1
