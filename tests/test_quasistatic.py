@@ -139,3 +139,37 @@ def test_the_explicit_snap_closes_in_on_the_quasistatic_fold_as_R_grows(referenc
         times.append(out["snap_time_after_light_s"])
     assert qs < times[1] < times[0]  # later than the quasi-static snap, less so at larger R
     assert 0.4 < (times[1] - qs) / (times[0] - qs) < 0.7  # the gap about halves (1/R)
+
+
+def _path_near_a_fold(t_fold, c, t1, t2, lam_ref):
+    """A PathState whose last two equilibria (t1 < t2) lie on the exact fold law
+    lambda^2 = c (t_fold - t), and a stand-in for the Simulation at t2."""
+    path = quasistatic.PathState(1e-3)
+    path.lam_prev, path.t_prev = np.sqrt(c * (t_fold - t1)), t1
+    path.lam, path.lam_ref = np.sqrt(c * (t_fold - t2)), lam_ref
+
+    class At:
+        time = t2
+    return At(), path
+
+
+def test_the_fold_is_where_the_lambda_squared_line_reaches_zero():
+    # a saddle-node: lambda (omega^2 of the softest mode) ~ sqrt(t_fold - t), so lambda^2 is
+    # linear in time and two equilibria on it give the fold exactly
+    sim, path = _path_near_a_fold(1.25, 4e17, 1.2, 1.24, lam_ref=2e9)
+    assert quasistatic._fold_time(sim, path) == pytest.approx(1.25, rel=1e-12)
+    # lambda at 0.03 of the stage's first: a fold
+    assert quasistatic._at_fold(sim, path)
+
+
+def test_a_fold_approached_within_microseconds_is_a_fold_though_lambda_is_not_small():
+    # lambda still 0.3 of the stage's first, but the line reaches zero 2 minimum steps ahead
+    dt = quasistatic.MIN_STEP_S
+    sim, path = _path_near_a_fold(1.0 + 2 * dt, 0.09 * 4e16 / (2 * dt), 1.0 - 4 * dt, 1.0, lam_ref=2e8)
+    assert path.lam == pytest.approx(0.3 * path.lam_ref)
+    assert quasistatic._at_fold(sim, path)
+    # the same lambda with the fold far ahead, or a rising lambda: no fold
+    far, path_far = _path_near_a_fold(1.1, 0.09 * 4e16 / 0.1, 0.99, 1.0, lam_ref=2e8)
+    assert not quasistatic._at_fold(far, path_far)
+    path_far.lam_prev = 0.5 * path_far.lam
+    assert not quasistatic._at_fold(far, path_far)
