@@ -389,3 +389,19 @@ def test_serial_cpu_pass_equals_the_multi_kernel_pass_and_regrows_its_bins():
         lm.serial = True
     assert np.any(serial > 0.0) and np.any(serial < 0.5 * 400.0)
     assert np.array_equal(serial, multi)
+
+
+def test_node_mask_edges_in_the_kernel_are_the_numpy_rule():
+    # light.mask_edge = "node": each node lit by the lit fraction of its own spacing; with no
+    # attenuation to speak of the node intensity is the entering light times that fraction
+    mesh = build_strip_mesh(240 * UM, H, 2)
+    w = 0.5 * mesh.elem_size[0]
+    lm = LightModel(mesh, edge_width=w)
+    ill = masks.Illumination(kind="aperture", intensity=1.0, width=100 * UM, center=130 * UM)
+    for shift in (0.0, 0.3 * w, 7.5 * UM):
+        x = mesh.node_X + [shift, 0.0]
+        lm.set_illumination(ill, 0.0)
+        I = lm.beer_at(x, 0.0, 1.0, 1e3)  # penetration depth 1 km: no attenuation
+        expect = ill.lab_factor(x[:, 0], 0.0, edge_width=w)
+        np.testing.assert_allclose(I, expect, rtol=1e-6, atol=1e-12)  # exp(-h0 / 1 km) ~ 1 - 3e-8
+        assert np.any((expect > 0) & (expect < 1)) or shift == 0.0

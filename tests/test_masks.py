@@ -92,3 +92,23 @@ def test_lab_centre_between_clamps_or_centre_of_mass():
     m = np.array([1.0, 1.0, 1.0, 1.0, 1.0])
     assert masks.lab_center(x, m, (np.array([0, 1]), np.array([3, 4]))) == pytest.approx(0.35)
     assert masks.lab_center(x, m, None) == pytest.approx(1.9 / 5)
+
+
+def test_node_edges_carry_the_exact_lit_length_wherever_the_edges_fall():
+    # light.mask_edge = "node": a row of nodes spaced w apart, each lit by the lit fraction of
+    # its own w-wide segment, carries exactly the aperture's width (the sharp rule is off by
+    # up to a node spacing, and jumps as an edge passes a node)
+    w = 0.25
+    x = np.arange(-40, 41) * w
+    for centre in np.linspace(0.0, w, 7):
+        for width in (3.0, 3.1, 3.3, 0.1):
+            ill = masks.Illumination(kind="aperture", intensity=1.0, width=width, center=centre)
+            f = ill.lab_factor(x, 0.0, edge_width=w)
+            assert f.sum() * w == pytest.approx(width, rel=1e-12)
+            assert np.all((f >= 0.0) & (f <= 1.0))
+            sharp = ill.lab_factor(x, 0.0)
+            assert np.array_equal(f == 1.0, (sharp == 1.0) & (np.abs(x - centre) <= 0.5 * width - 0.5 * w))
+    # a screen leaves exactly its width dark; edge width 0 is the sharp rule
+    screen = masks.Illumination(kind="screen", intensity=1.0, width=2.2, center=0.1)
+    assert (1.0 - screen.lab_factor(x, 0.0, edge_width=w)).sum() * w == pytest.approx(2.2, rel=1e-12)
+    assert np.array_equal(screen.lab_factor(x, 0.0, edge_width=0.0), screen.lab_factor(x, 0.0))

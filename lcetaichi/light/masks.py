@@ -57,11 +57,23 @@ def window_intervals(kind: str, lo: float, hi: float) -> tuple[tuple[float, floa
     raise ValueError(f"a window is an aperture or a screen, not {kind!r}")
 
 
-def in_intervals(x, intervals) -> np.ndarray:
-    """1.0 where x lies in the union of the closed intervals, else 0.0 (None = everywhere)."""
+def in_intervals(x, intervals, edge_width: float = 0.0) -> np.ndarray:
+    """1.0 where x lies in the union of the closed intervals, else 0.0 (None = everywhere).
+
+    edge_width > 0 (light.mask_edge = "node"): the lit fraction of the segment of that width
+    centred on x instead, so a row of nodes spaced edge_width apart carries exactly the lit
+    length (sum f_i w = b - a) wherever the edges fall between them, and a node crossing an
+    edge is lit gradually: the sharp rule's lit length jumps by a node spacing as an edge
+    passes a node."""
     x = np.asarray(x, dtype=float)
     if intervals is None:
         return np.ones_like(x)
+    if edge_width > 0.0:
+        h = 0.5 * edge_width
+        f = np.zeros(x.shape)
+        for a, b in intervals:
+            f += np.clip(np.minimum(b, x + h) - np.maximum(a, x - h), 0.0, None) / edge_width
+        return np.minimum(f, 1.0)
     lit = np.zeros(x.shape, dtype=bool)
     for a, b in intervals:
         lit |= (x >= a) & (x <= b)
@@ -139,11 +151,12 @@ class Illumination:
         half = 0.5 * self.width_at(t)
         return ((self.center - half, self.center + half),)
 
-    def lab_factor(self, x, t: float) -> np.ndarray:
-        """Lit fraction (0 or 1) of the light entering from below at lab x, time t."""
+    def lab_factor(self, x, t: float, edge_width: float = 0.0) -> np.ndarray:
+        """Lit fraction of the light entering from below at lab x, time t (0 or 1; between at
+        an edge with edge_width > 0, see `in_intervals`)."""
         if self.kind == "dark":
             return np.zeros_like(np.asarray(x, dtype=float))
-        return in_intervals(x, self.lab_intervals(t))
+        return in_intervals(x, self.lab_intervals(t), edge_width)
 
     def material_factor(self, X, t: float) -> np.ndarray:
         """1 where the material at reference X may isomerize, else 0."""

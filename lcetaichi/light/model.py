@@ -80,7 +80,7 @@ class LightModel:
       col_count, col_start, col_cursor (C,) i32, column bins;  bin_tri (B,) i32
     """
 
-    def __init__(self, mesh, column_width: float | None = None):
+    def __init__(self, mesh, column_width: float | None = None, edge_width: float = 0.0):
         real = backend.real()
         self.real = real
         self.mesh = mesh
@@ -102,6 +102,10 @@ class LightModel:
         self.X_ref.from_numpy(mesh.node_X.astype(np.float64))
         self.lab_iv = ti.Vector.field(2, real, shape=MAX_INTERVALS)
         self.lab_iv_count = ti.field(ti.i32, shape=())
+        # lab masks' edges: lit fraction of a segment this wide about each node (0: sharp)
+        self.edge_width = float(edge_width)
+        self.lab_edge = ti.field(real, shape=())
+        self.lab_edge[None] = self.edge_width
         self.mat_iv = ti.Vector.field(2, real, shape=MAX_INTERVALS)
         self.mat_iv_count = ti.field(ti.i32, shape=())
         self.extent = ti.field(real, shape=2)
@@ -267,13 +271,17 @@ class LightModel:
     # ---- geometry helpers --------------------------------------------------------------
     @ti.func
     def lit_at(self, xv):
-        """1 where lab x lies in a lit interval, else 0 (the rule of masks.in_intervals)."""
+        """1 where lab x lies in a lit interval, else 0; with an edge width w, the lit fraction
+        of [x - w/2, x + w/2] (the rule of masks.in_intervals)."""
         f = 0.0
+        w = self.lab_edge[None]
         for m in range(self.lab_iv_count[None]):
             iv = self.lab_iv[m]
-            if xv >= iv[0] and xv <= iv[1]:
+            if w > 0.0:
+                f += ti.max(ti.min(iv[1], xv + 0.5 * w) - ti.max(iv[0], xv - 0.5 * w), 0.0) / w
+            elif xv >= iv[0] and xv <= iv[1]:
                 f = 1.0
-        return f
+        return ti.min(f, 1.0)
 
     @ti.func
     def ray_hits(self, pa, pb, pc, xr, right: ti.template()):

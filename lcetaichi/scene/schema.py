@@ -93,6 +93,10 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         # How often the light pass (attenuation through the deformed strip, isomerization) runs,
         # in radians of the first bending mode; trajectory samples and steady checks share it.
         Key("pass_interval_rad", "pass_interval_rad", Number(ge=0.001, le=10), 0.05),
+        # How a node meets a lab-mask edge: "sharp" lights it fully or not at all (the lit
+        # length jumps by a node spacing as an edge passes a node); "node" lights the lit
+        # fraction of the node's own spacing along the strip (the lit length exact).
+        Key("mask_edge", "mask_edge", Choice(["sharp", "node"]), "sharp"),
     ),
     "output": (
         Key("snapshots", "snapshots", Number(ge=2, le=10000, integer=True), 40),

@@ -112,7 +112,8 @@ def light_model(sim) -> LightModel:
     """The simulation's LightModel, built on first use and kept on the Simulation."""
     model = getattr(sim, "light_model", None)
     if model is None:
-        model = LightModel(sim.mesh, sim.scene.light.column_width)
+        edge = 0.5 * sim.mesh.elem_size[0] if sim.scene.light.mask_edge == "node" else 0.0
+        model = LightModel(sim.mesh, sim.scene.light.column_width, edge_width=edge)
         sim.light_model = model
     return model
 
