@@ -78,7 +78,7 @@ class PathState:
 
     keys = ("dt", "dt_prev", "x_prev", "lam", "lam_prev", "t_prev", "lam_ref", "newton_steps",
             "newton_iterations", "tangents", "rejected", "dynamic_steps", "folds", "fold_stages",
-            "mode")
+            "mode", "window_off")
 
     def __init__(self, first_step: float):
         self.dt, self.dt_prev = first_step, 0.0
@@ -93,6 +93,7 @@ class PathState:
         self.saved_wall = -np.inf  # perf_counter of the last checkpoint (not itself saved)
         self.unstable = None  # the last step's unstable equilibrium nearby (its Factor), if any
         self.jumped = False  # the last step's Newton landed farther than JUMP_FRACTION h0
+        self.window_off = False  # this stage had a snap that went nowhere: no lambda^2 window
 
     def get_state(self) -> dict:
         state = {k: np.asarray(getattr(self, k)) for k in self.keys if k != "mode"}
@@ -162,6 +163,7 @@ def _stage(sim, eq: Equilibrium, path: PathState, recorder, k: int, reports: lis
         path.factor = eq.factor(kept if kept.size else x, eng.cis())
     else:
         x = _settle(sim, eq, path, recorder, k, first=(k == 0))
+        path.window_off = False
         path.dt = min(path.dt, FIRST_STEP_TAU * scene.light.cis_lifetime) if stage.cis_fraction is None \
             else getattr(driver, "ramp", path.dt) / 20.0
         path.lam_ref = path.lam
@@ -212,7 +214,8 @@ def _stage(sim, eq: Equilibrium, path: PathState, recorder, k: int, reports: lis
                 and time.perf_counter() - path.saved_wall >= CHECKPOINT_WALL_S):
             checkpoint.save(checkpoint_dir, sim, recorder, k, t0, reports, _Saved(driver, path))
             path.saved_wall = time.perf_counter()
-        if _at_fold(sim, path) and _fold_time(sim, path) - sim.time < FOLD_WINDOW_RADIANS / sim.omega1:
+        if (not path.window_off and _at_fold(sim, path)
+                and _fold_time(sim, path) - sim.time < FOLD_WINDOW_RADIANS / sim.omega1):
             # the lambda^2 line has the fold within the window: the dynamics takes it from here
             x = yield from _fold(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
     recorder.snapshot(k)
@@ -346,10 +349,18 @@ def _fold_time(sim, path: PathState) -> float:
 
 
 def _fold(sim, eq: Equilibrium, path: PathState, recorder, driver, k: int, t0: float, x, on_chunk):
-    """Record the fold and run the snap from x; the quasi-static steps restart after it."""
+    """Record the fold and run the snap from x; the quasi-static steps restart after it.  A
+    snap that settles within JUMP_FRACTION h0 of where it started was no fold (lambda fell
+    towards zero and levelled off): its time is struck off, and for the rest of the stage only
+    failing steps, not the lambda^2 window, hand over to the dynamics."""
     path.folds.append(_fold_time(sim, path))
     path.fold_stages.append(k)
+    start = x
     x = yield from _snap(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
+    if float(np.max(np.hypot(*(x - start).T))) < JUMP_FRACTION * sim.mesh.thickness:
+        path.folds.pop()
+        path.fold_stages.pop()
+        path.window_off = True
     path.dt = FIRST_STEP_TAU * sim.scene.light.cis_lifetime
     return x
 
@@ -389,9 +400,10 @@ def _snap(sim, eq: Equilibrium, path: PathState, recorder, driver, k: int, t0: f
 
 
 class _SettleWatch:
-    """Ends a snap: once the kinetic energy has fallen below SETTLE_KINETIC of its peak (and at
-    least SNAP_MIN_RADIANS after the fold), every SETTLE_CHECK_RADIANS, Newton from where the
-    strip is must land on a stable equilibrium close by."""
+    """Ends a snap: once the kinetic energy has fallen below SETTLE_KINETIC of its peak, or below
+    the steady test's (and at least SNAP_MIN_RADIANS after the fold), every
+    SETTLE_CHECK_RADIANS, Newton from where the strip is must land on a stable equilibrium
+    close by."""
 
     def __init__(self, sim, eq, path, recorder, k):
         self.sim, self.eq, self.path, self.recorder, self.k = sim, eq, path, recorder, k
@@ -403,7 +415,10 @@ class _SettleWatch:
         """The equilibrium (positions) when settled, else None (the engine left as it was)."""
         sim, eq, path, eng = self.sim, self.eq, self.path, self.sim.engine
         self.peak = max(self.peak, kinetic)
-        if sim.time_mech < self.next_check or kinetic > SETTLE_KINETIC * self.peak:
+        # slow: as still as the explicit solver's steady test asks (a strip that only creeps
+        # after a weak fold never falls to SETTLE_KINETIC of its small peak)
+        slow = sim.kinetic_ratio(kinetic) < sim.scene.dynamics.steady_tolerance ** 2
+        if sim.time_mech < self.next_check or (kinetic > SETTLE_KINETIC * self.peak and not slow):
             return None
         self.next_check = sim.time_mech + SETTLE_CHECK_RADIANS / sim.omega1
         here, moving, cis = eng.positions(), eng.velocities(), eng.cis()
