@@ -34,7 +34,7 @@ from lcetaichi.fe import measure
 from lcetaichi.fe.equilibrium import Equilibrium, SingularTangent
 from lcetaichi.fe.implicit import GeneralizedAlpha
 from lcetaichi.sim import checkpoint
-from lcetaichi.sim.chunks import DEFAULT_STEADY_RADIANS, chunk, stage_end, stage_report
+from lcetaichi.sim.chunks import chunk, stage_end, stage_report
 from lcetaichi.sim.drivers import make_driver
 
 # The step's bounds [s] (its size follows dynamics.cis_step, the largest change of any node's
@@ -60,6 +60,10 @@ NUDGE_FRACTION = 1e-3
 SETTLE_CHECK_RADIANS = 5.0
 SETTLE_KINETIC = 1e-4
 SNAP_MIN_RADIANS = 10.0
+# The longest a snap may run before the run stops [rad of the first mode]: near a threshold
+# the strip leaves a weak fold slowly (screen 425 um / 85 mW/cm^2 at rows 3 was still
+# accelerating after 400 rad), so ten times the explicit steady stages' limit.
+SNAP_MAX_RADIANS = 4000.0
 # A generalized-alpha step of the snap moves no node by much more than this fraction of h0.
 SNAP_MOVE_FRACTION = 0.25
 # Accepted steps between checkpoints (when output.checkpoint_steps > 0), and the least wall
@@ -394,7 +398,7 @@ def _snap(sim, eq: Equilibrium, path: PathState, recorder, driver, k: int, t0: f
         found = _implicit_snap(sim, eq, path, recorder, driver, k, t0, on_chunk, watch)
     if found is None:
         raise RunError(f"quasi-static: after the fold at t = {path.folds[-1]:.6g} s the strip found "
-                       f"no stable equilibrium within {DEFAULT_STEADY_RADIANS:g} radians of the "
+                       f"no stable equilibrium within {SNAP_MAX_RADIANS:g} radians of the "
                        f"first mode")
     return found
 
@@ -408,7 +412,7 @@ class _SettleWatch:
     def __init__(self, sim, eq, path, recorder, k):
         self.sim, self.eq, self.path, self.recorder, self.k = sim, eq, path, recorder, k
         self.t_start, self.peak = sim.time_mech, 0.0
-        self.cap = sim.time_mech + DEFAULT_STEADY_RADIANS / sim.omega1
+        self.cap = sim.time_mech + SNAP_MAX_RADIANS / sim.omega1
         self.next_check = sim.time_mech + SNAP_MIN_RADIANS / sim.omega1
 
     def __call__(self, kinetic: float):
