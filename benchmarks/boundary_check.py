@@ -12,15 +12,14 @@ different outcomes (the boundary passes between them across width) are counted a
 
 from __future__ import annotations
 
-import csv
 import json
 import sys
 from bisect import bisect_right
 from pathlib import Path
 
-
-def outcome_of(point: dict) -> tuple:
-    return (point["snapped"] in (True, "true"), point["final_state"])
+from lcetaichi.sim.sweep.boundary import read_boundary
+from lcetaichi.sim.sweep.table import read_results
+from lcetaichi.sim.sweep.threshold import outcome_of
 
 
 def predicted(result: dict, points: list[dict], intensity: float):
@@ -43,7 +42,7 @@ def predicted(result: dict, points: list[dict], intensity: float):
 
 
 def main(grid_dir: Path, trace_dir: Path) -> None:
-    trace = json.loads((trace_dir / "boundary.json").read_text())
+    trace = read_boundary(trace_dir)
     widths, by_width = [], {}
     for r in trace["results"]:
         if r["status"] != "finished":
@@ -52,7 +51,7 @@ def main(grid_dir: Path, trace_dir: Path) -> None:
         widths.append(float(r["value"]))
         by_width[float(r["value"])] = (r, search["points"])
     widths.sort()
-    rows = list(csv.DictReader(open(grid_dir / "results.csv")))
+    rows = read_results(grid_dir)
     agree, disagree, between, outside = 0, [], 0, 0
     for row in rows:
         if row["status"] != "completed":
