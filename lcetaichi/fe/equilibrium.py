@@ -26,6 +26,7 @@ import qdldl
 import scipy.sparse as sp
 from scipy.sparse.linalg import LinearOperator, eigsh
 
+from lcetaichi.fe.measure import largest_move
 from lcetaichi.fe.report import STATUS_INVERTED, STATUS_LOCKUP, STATUS_NONFINITE
 from lcetaichi.fe.tangent import Tangent
 
@@ -48,6 +49,7 @@ class LDL:
 
     def __init__(self):
         self._pool: list = []
+        self._pattern = None  # (which CSR entries are the upper triangle, its CSC indptr)
 
     def factorise(self, K: sp.csr_matrix) -> "Factorisation":
         """K (symmetric, CSR, sorted indices) factorised."""
@@ -68,13 +70,16 @@ class LDL:
         weakref.finalize(out, self._pool.append, solver)
         return out
 
-    @staticmethod
-    def _upper(K: sp.csr_matrix) -> sp.csc_matrix:
-        """The upper triangle in CSC: by symmetry, the lower triangle of the CSR arrays."""
-        row = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
-        keep = K.indices <= row
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=K.shape[0]))])
-        return sp.csc_matrix((K.data[keep], K.indices[keep], indptr), shape=K.shape)
+    def _upper(self, K: sp.csr_matrix) -> sp.csc_matrix:
+        """The upper triangle in CSC: by symmetry, the lower triangle of the CSR arrays (which
+        entries those are is worked out once: the pattern is fixed)."""
+        if self._pattern is None:
+            row = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
+            keep = K.indices <= row
+            indptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=K.shape[0]))])
+            self._pattern = (keep, K.indices[keep], indptr)
+        keep, indices, indptr = self._pattern
+        return sp.csc_matrix((K.data[keep], indices, indptr), shape=K.shape)
 
 
 class Factorisation:
@@ -145,6 +150,7 @@ class Equilibrium:
         self.max_step = float(max_step) if max_step is not None else 0.2 * engine.mesh.thickness
         self.rigid = boundary == "free"
         self.ldl = LDL()  # every matrix factorised here has the tangent's pattern
+        self._diag = None  # the CSR slots of that pattern's diagonal
         self.evaluations = 0
         self.last_reason: str | None = None  # why the caller's last attempt failed (its note)
 
@@ -188,9 +194,7 @@ class Equilibrium:
             R, m = self.rigid_modes(x), self.mass
             shift = 1e-9 * float(np.max(K.diagonal() / m))
             K = self.shifted(K, shift * m)
-
-            def project(u):  # noqa: F811 - the free strip's projection replaces the None
-                return u - R @ (R.T @ (m * u))
+            project = lambda u: u - R @ (R.T @ (m * u))  # noqa: E731
         return Factor(K, self.ldl.factorise(K), shift, project, np.array(x, dtype=np.float64))
 
     def lowest_modes(self, factor: Factor, k: int = 1, v0: np.ndarray | None = None):
@@ -274,7 +278,7 @@ class Equilibrium:
                     continue
                 out.reason = self._failed_reason
                 break
-            moved = float(np.max(np.hypot(*(step[0] - x).T)))
+            moved = largest_move(step[0] - x)
             near = factor if fresh and moved <= NEAR_MOVE * self.engine.mesh.thickness else None
             x, f, energy = step
             res = self.residual_of(f)
@@ -303,7 +307,7 @@ class Equilibrium:
         return out
 
     def _diagonal_slots(self, K: sp.csr_matrix) -> np.ndarray:
-        if getattr(self, "_diag", None) is None:
+        if self._diag is None:
             row = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
             self._diag = np.flatnonzero(K.indices == row)
         return self._diag
@@ -330,7 +334,7 @@ class Equilibrium:
         (with self._failed_reason)."""
         full = np.zeros(2 * self.engine.node_count)
         full[self.free] = du
-        move = np.max(np.hypot(full[0::2], full[1::2]))
+        move = largest_move(full)
         alpha = min(1.0, self.max_step / move) if move > 0 else 1.0
         slope = -float(f @ du)  # dU/dalpha at 0 (f = -grad U)
         res0 = self.residual_of(f)

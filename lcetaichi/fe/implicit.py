@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lcetaichi.fe.equilibrium import Equilibrium, _accept_step, _status_reason
+from lcetaichi.fe.measure import largest_move
 
 
 # Newton's step may be halved this often; a shorter step than that means the tangent no longer
@@ -61,11 +62,6 @@ class GeneralizedAlpha:
         f, _, _ = self.eq.evaluate(x)
         a = f / self.eq.mass - self.damping * v_free
         return AlphaState(np.array(x, dtype=np.float64), np.array(v_free, dtype=np.float64), a)
-
-    def _scatter(self, u_free: np.ndarray) -> np.ndarray:
-        full = np.zeros(self.eq.free.size)
-        full[self.eq.free] = u_free
-        return full.reshape(-1, 2)
 
     def step(self, s: AlphaState, dt: float, cis: np.ndarray) -> AlphaState | None:
         """One step of dt at the cis field `cis`; None if Newton fails (self.reason says why).
@@ -142,7 +138,7 @@ class GeneralizedAlpha:
         """Backtrack along dx (capped at the equilibrium's largest nodal move) until Pi falls
         (Armijo) or, near round-off, the residual does; the new trial or None (self.reason)."""
         eq = self.eq
-        move = np.max(np.hypot(dx[0::2], dx[1::2])) if dx.size else 0.0
+        move = largest_move(dx)  # free dofs come in (x, y) pairs: held nodes drop both
         alpha = min(1.0, eq.max_step / move) if move > 0 else 1.0
         slope = float(now.R @ dx)
         res0 = eq.residual_of(now.R)

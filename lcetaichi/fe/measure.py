@@ -10,6 +10,12 @@ from lcetaichi.fe.mesh import StripMesh
 FLAT_FRACTION = 0.05
 
 
+def largest_move(d) -> float:
+    """The largest nodal distance of a displacement: (N, 2), or flat (x0, y0, x1, y1, ...)."""
+    d = np.asarray(d, dtype=np.float64).reshape(-1, 2)
+    return float(np.max(np.hypot(d[:, 0], d[:, 1]))) if d.size else 0.0
+
+
 def midspan_deflection(mesh: StripMesh, x: np.ndarray) -> float:
     """Mid-surface height at mid-span above the reference mid-surface line y = h0/2 [m]."""
     return float(x[mesh.midspan_node, 1] - 0.5 * mesh.thickness)

@@ -299,19 +299,20 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
         return _reject(eng, eq, x, cis_old, "the tangent is exactly singular")
     if not result.converged:
         return _reject(eng, eq, x, cis_old, result.reason)
-    move = float(np.max(np.hypot(*(result.x - x).T)))
+    move = measure.largest_move(result.x - x)
     old = (path.factor, path.mode, path.lam, path.lam_prev, path.t_prev)
     try:
         _accept(path, eq, result, cis, t_old)
     except SingularTangent:
         return _reject(eng, eq, x, cis_old, "the tangent is exactly singular")
-    if path.factor.negative or move > JUMP_FRACTION * sim.mesh.thickness:
+    far = move > JUMP_FRACTION * sim.mesh.thickness
+    if path.factor.negative or far:
         reason = (f"the equilibrium found is unstable ({path.factor.negative} negative "
                   f"eigenvalues)" if path.factor.negative else
                   f"the equilibrium found lies {move * 1e6:.3g} um away (another branch)")
-        if path.factor.negative and move <= JUMP_FRACTION * sim.mesh.thickness:
+        if path.factor.negative and not far:
             path.unstable = path.factor  # the branch goes on, unstable: stability is lost here
-        path.jumped = move > JUMP_FRACTION * sim.mesh.thickness
+        path.jumped = far
         path.factor, path.mode, path.lam, path.lam_prev, path.t_prev = old
         path.newton_iterations -= result.iterations
         return _reject(eng, eq, x, cis_old, reason)
@@ -361,7 +362,7 @@ def _fold(sim, eq: Equilibrium, path: PathState, recorder, driver, k: int, t0: f
     path.fold_stages.append(k)
     start = x
     x = yield from _snap(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
-    if float(np.max(np.hypot(*(x - start).T))) < JUMP_FRACTION * sim.mesh.thickness:
+    if measure.largest_move(x - start) < JUMP_FRACTION * sim.mesh.thickness:
         path.folds.pop()
         path.fold_stages.pop()
         path.window_off = True
@@ -389,7 +390,7 @@ def _snap(sim, eq: Equilibrium, path: PathState, recorder, driver, k: int, t0: f
     drift = (x - path.x_prev).reshape(-1) if path.x_prev.size else full
     sign = 1.0 if float(full @ drift) >= 0 else -1.0
     nudge = sign * full.reshape(-1, 2)
-    nudge *= NUDGE_FRACTION * sim.mesh.thickness / np.max(np.hypot(*nudge.T))
+    nudge *= NUDGE_FRACTION * sim.mesh.thickness / measure.largest_move(nudge)
     eng.set_positions(x + nudge)
     watch = _SettleWatch(sim, eq, path, recorder, k)
     if sim.scene.dynamics.snap_integrator == "explicit":
@@ -427,7 +428,7 @@ class _SettleWatch:
         self.next_check = sim.time_mech + SETTLE_CHECK_RADIANS / sim.omega1
         here, moving, cis = eng.positions(), eng.velocities(), eng.cis()
         result, _ = eq.solve(here, cis)
-        if result.converged and np.max(np.hypot(*(result.x - here).T)) < JUMP_FRACTION * sim.mesh.thickness:
+        if result.converged and measure.largest_move(result.x - here) < JUMP_FRACTION * sim.mesh.thickness:
             saved = (path.factor, path.mode, path.lam, path.lam_prev, path.t_prev)
             _accept(path, eq, result, cis, sim.time, first_of_stage=True)
             if not path.factor.negative:
@@ -501,7 +502,7 @@ def _implicit_snap(sim, eq, path, recorder, driver, k, t0, on_chunk, watch):
         # the next step: a nodal move of about SNAP_MOVE_FRACTION h0 (Newton covers a straight
         # move of a rotating element in a few iterations only while it is small), at most
         # dt_full, growing at most twofold
-        moved = float(np.max(np.hypot(*(state.x - previous).T)))
+        moved = measure.largest_move(state.x - previous)
         grow = min(2.0, SNAP_MOVE_FRACTION * sim.mesh.thickness / moved) if moved > 0 else 2.0
         dt = min(dt_full, max(0.5, grow) * dt)
         rep = eng.chunk_report()
