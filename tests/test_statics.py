@@ -79,3 +79,18 @@ def test_up_and_down_are_mirror_images_with_equal_energy():
     assert np.abs(xu - xd_m).max() < 1e-3 * h
     eu, ed = su.engine.energies(), sd.engine.energies()
     assert eu["energy_elastic"] == pytest.approx(ed["energy_elastic"], rel=1e-4)
+
+
+@pytest.mark.parametrize("prestrain", [1e-6, 0.01, 0.3, 0.7, 0.99])
+def test_seed_amplitude_closes_the_end_distance(prestrain):
+    """The buckled seed's slope amplitude solves J0(A) = 1 - prestrain (scipy's Bessel function
+    and root finder as the yardstick), so the sine seed spans exactly the clamp distance."""
+    from scipy.optimize import brentq
+    from scipy.special import j0
+
+    from lcetaichi.fe.shapes import mode_amplitude
+
+    a = mode_amplitude(prestrain)
+    assert abs(j0(a) - (1.0 - prestrain)) < 1e-15
+    assert a == pytest.approx(brentq(lambda v: j0(v) - (1.0 - prestrain), 0.0, 2.4048, xtol=1e-14),
+                              rel=1e-9)

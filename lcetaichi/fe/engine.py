@@ -23,15 +23,20 @@ from lcetaichi.fe.material import (MaterialParams, bulk_energy_pressure, bulk_st
                                    kelvin_voigt_stress)
 from lcetaichi.fe.mesh import StripMesh
 from lcetaichi.fe.report import REPORT_KEYS, STATUS_NONFINITE
-from lcetaichi.fe.strips import StripAccess, StripView
+from lcetaichi.fe.strips import (NODE_CIS, NODE_FORCE, NODE_INV_MASS, NODE_POSITION, NODE_VELOCITY,
+                                 StripAccess, StripView)
 
 # What Engine.report holds after a chunk (SI, per unit depth): the energies, the largest force
 # on a free node, the mid-span node, the shortest grid-neighbour spacing, and the status flags,
 # column k being fe/report.py's REPORT_KEYS[k] (the one table of the report's names).
 REPORT_SLOT = {key: slot for slot, key in enumerate(REPORT_KEYS)}  # column of Engine.report
 
-# Engine.evaluate_kernel's mode bits.
-EVAL_PLACE, EVAL_REST, EVAL_REPORT, EVAL_TAKE_FLAGS, EVAL_FORCES = 1, 2, 4, 8, 16
+# Engine.evaluate_kernel's mode bits: write a node field from io (EVAL_PUT; & EVAL_REST: zero
+# the velocities), run the force pass, fill the report or take the status flags, read a node
+# field into io (EVAL_GET).  The fields put and got are NODE_* codes packed above the bits.
+EVAL_PUT, EVAL_REST, EVAL_REPORT, EVAL_TAKE_FLAGS, EVAL_GET, EVAL_PASS = 1, 2, 4, 8, 16, 32
+EVAL_PUT_SHIFT, EVAL_GET_SHIFT = 8, 12
+EVAL_OUT = 3 + len(REPORT_KEYS)  # io's tail: elastic, nematic, status, then the report
 
 # Boundary of a Q9 element, counter-clockwise, as (start, mid-side, end) local nodes (a = p + 3 q).
 Q9_EDGES = ((0, 1, 2), (2, 5, 8), (8, 7, 6), (6, 3, 0))
@@ -74,7 +79,6 @@ class Engine(StripAccess):
         # bit-reproducible whatever the thread count; a GPU keeps its parallel atomics.
         self.deterministic = backend.current_arch() == "cpu"
         self.real = backend.real()
-        self._no_nodes = np.zeros((1, 2))  # evaluate_kernel's x or f when it reads or writes none
         N, E = mesh.node_count, mesh.elem_count
         self.node_count, self.elem_count = N, E
         # allocated in this order, then filled (the order fixes the memory layout)
@@ -85,19 +89,13 @@ class Engine(StripAccess):
         self.pair_count = len(pairs)
         self.spacing_pairs = ti.field(ti.i32, shape=(max(1, len(pairs)), 2))
         self.midspan = int(mesh.midspan_node)
-        elem_nodes = self._load_mesh(pairs)
-        self._build_gather(elem_nodes)
+        elem_nodes = np.concatenate([mesh.elem_nodes.astype(np.int64) + b * N for b in range(S)])
+        gather = self._allocate_gather(elem_nodes)
         self.mass = mesh.node_volume * material.density * self.mass_scaling
-        self.node_mass.from_numpy(np.tile(self.mass, S))
-        self.node_inv_mass.from_numpy(np.tile(1.0 / self.mass, S))
+        self._load(elem_nodes, pairs, gather)
         self.prescribed = np.zeros(0, dtype=np.int64)
         self.set_material(material)
         self.mass_damping[None] = 0.0
-        self.status.fill(0)
-        self.energy_dissipated.fill(0.0)
-        self.strip_steps.fill(0)
-        self.strip_dt.fill(0.0)
-        self.strip_decay.fill(1.0)
 
     def _allocate_mesh_fields(self, SN: int, SE: int) -> None:
         """The node fields of every strip, the connectivity and the quadrature data."""
@@ -147,30 +145,11 @@ class Engine(StripAccess):
         self.good_v = ti.Vector.field(2, real, shape=SN)
         self.good_cis = ti.field(real, shape=SN)
 
-    def _load_mesh(self, pairs: np.ndarray) -> np.ndarray:
-        """Fill the mesh fields (S copies of the strip, at rest) and the spacing pairs; return
-        the connectivity of all strips, (S E, 9) int64."""
-        mesh, S, N = self.mesh, self.strips, self.node_count
-        X = np.tile(mesh.node_X.astype(np.float64), (S, 1))
-        self.node_X.from_numpy(X)
-        self.node_x.from_numpy(X)
-        self.node_v.fill(0.0)
-        self.node_f.fill(0.0)
-        self.node_cis.fill(0.0)
-        elem_nodes = np.concatenate([mesh.elem_nodes.astype(np.int64) + b * N for b in range(S)])
-        self.elem_nodes.from_numpy(elem_nodes.astype(np.int32))
-        if len(pairs):
-            self.spacing_pairs.from_numpy(pairs.astype(np.int32))
-        self.qp_shape.from_numpy(mesh.qp_shape)
-        self.qp_grad.from_numpy(np.transpose(mesh.qp_grad, (0, 2, 1)).copy())
-        self.qp_weight.from_numpy(mesh.qp_weight)
-        self.elem_area[None] = float(mesh.qp_weight.sum())
-        return elem_nodes
-
-    def _build_gather(self, elem_nodes: np.ndarray) -> None:
+    def _allocate_gather(self, elem_nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Gather assembly for the parallel step: elements write their nine nodal forces to
         elem_f, each node sums its (at most four) entries in a fixed order.  No atomics,
-        deterministic whatever the thread count, portable to GPUs."""
+        deterministic whatever the thread count, portable to GPUs.  Returns the slot table
+        (start of each node's entries, the entries) for `_load`."""
         SN, SE = self.strips * self.node_count, self.strips * self.elem_count
         slots = elem_nodes.ravel()  # slot e * 9 + a -> node
         order = np.argsort(slots, kind="stable")
@@ -178,8 +157,102 @@ class Engine(StripAccess):
         self.elem_f = ti.Vector.field(2, self.real, shape=SE * 9)  # (SE*9,) vec2, element-local forces [N/m]
         self.node_slot_start = ti.field(ti.i32, shape=SN + 1)
         self.node_slot = ti.field(ti.i32, shape=SE * 9)
-        self.node_slot_start.from_numpy(np.concatenate([[0], np.cumsum(counts)]).astype(np.int32))
-        self.node_slot.from_numpy(order.astype(np.int32))
+        return (np.concatenate([[0], np.cumsum(counts)]).astype(np.int32), order.astype(np.int32))
+
+    def _load(self, elem_nodes: np.ndarray, pairs: np.ndarray, gather) -> None:
+        """Fill the model fields (S copies of the strip, at rest) in one launch: a field's
+        from_numpy is a kernel of its own (~0.1 s each of Taichi compile and load a process).
+        Fresh fields are zero: velocities, forces, cis, status and energies start so."""
+        mesh, S = self.mesh, self.strips
+        X = np.tile(mesh.node_X.astype(np.float64), (S, 1))
+        mass = np.tile(self.mass, S)
+        self.elem_area[None] = float(mesh.qp_weight.sum())
+        self.load_kernel(X, mass, 1.0 / mass, elem_nodes.astype(np.int32),
+                         pairs.astype(np.int32) if len(pairs) else np.zeros((1, 2), np.int32),
+                         np.ascontiguousarray(mesh.qp_shape, dtype=np.float64),
+                         np.ascontiguousarray(np.transpose(mesh.qp_grad, (0, 2, 1)), dtype=np.float64),
+                         np.ascontiguousarray(mesh.qp_weight, dtype=np.float64), *gather)
+
+    @ti.kernel
+    def load_kernel(self, X: ti.types.ndarray(dtype=ti.f64, ndim=2),
+                    mass: ti.types.ndarray(dtype=ti.f64, ndim=1),
+                    inv_mass: ti.types.ndarray(dtype=ti.f64, ndim=1),
+                    elem: ti.types.ndarray(dtype=ti.i32, ndim=2),
+                    pairs: ti.types.ndarray(dtype=ti.i32, ndim=2),
+                    shape: ti.types.ndarray(dtype=ti.f64, ndim=2),
+                    grad: ti.types.ndarray(dtype=ti.f64, ndim=3),
+                    weight: ti.types.ndarray(dtype=ti.f64, ndim=1),
+                    slot_start: ti.types.ndarray(dtype=ti.i32, ndim=1),
+                    slot: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+        for i in range(X.shape[0]):
+            p = ti.Vector([ti.cast(X[i, 0], self.real), ti.cast(X[i, 1], self.real)])
+            self.node_X[i] = p
+            self.node_x[i] = p
+            self.node_mass[i] = ti.cast(mass[i], self.real)
+            self.node_inv_mass[i] = ti.cast(inv_mass[i], self.real)
+        for e, a in ti.ndrange(elem.shape[0], 9):
+            self.elem_nodes[e, a] = elem[e, a]
+        for k, c in ti.ndrange(pairs.shape[0], 2):
+            self.spacing_pairs[k, c] = pairs[k, c]
+        for q, a in ti.ndrange(9, 9):
+            self.qp_shape[q][a] = ti.cast(shape[q, a], self.real)
+            self.qp_grad[q][0, a] = ti.cast(grad[q, 0, a], self.real)
+            self.qp_grad[q][1, a] = ti.cast(grad[q, 1, a], self.real)
+        for q in range(9):
+            self.qp_weight[q] = ti.cast(weight[q], self.real)
+        for i in range(slot_start.shape[0]):
+            self.node_slot_start[i] = slot_start[i]
+        for k in range(slot.shape[0]):
+            self.node_slot[k] = slot[k]
+        for b in range(self.strips):
+            self.strip_decay[b] = 1.0
+
+    @ti.func
+    def put_nodes(self, b, which, io: ti.template()):
+        """Strip b's node field `which` (NODE_*) = io, node i's values at io[w i + c] (w its
+        NODE_WIDTH)."""
+        N = self.node_count
+        for i in range(N):
+            k = b * N + i
+            if which == NODE_POSITION:
+                self.node_x[k] = ti.Vector([ti.cast(io[2 * i], self.real), ti.cast(io[2 * i + 1], self.real)])
+            elif which == NODE_VELOCITY:
+                self.node_v[k] = ti.Vector([ti.cast(io[2 * i], self.real), ti.cast(io[2 * i + 1], self.real)])
+            elif which == NODE_FORCE:
+                self.node_f[k] = ti.Vector([ti.cast(io[2 * i], self.real), ti.cast(io[2 * i + 1], self.real)])
+            elif which == NODE_CIS:
+                self.node_cis[k] = ti.cast(io[i], self.real)
+            elif which == NODE_INV_MASS:
+                self.node_inv_mass[k] = ti.cast(io[i], self.real)
+
+    @ti.func
+    def get_nodes(self, b, which, io: ti.template()):
+        """io = strip b's node field `which` (NODE_*), laid out as in put_nodes."""
+        N = self.node_count
+        for i in range(N):
+            k = b * N + i
+            if which == NODE_POSITION:
+                io[2 * i] = ti.cast(self.node_x[k][0], ti.f64)
+                io[2 * i + 1] = ti.cast(self.node_x[k][1], ti.f64)
+            elif which == NODE_VELOCITY:
+                io[2 * i] = ti.cast(self.node_v[k][0], ti.f64)
+                io[2 * i + 1] = ti.cast(self.node_v[k][1], ti.f64)
+            elif which == NODE_FORCE:
+                io[2 * i] = ti.cast(self.node_f[k][0], ti.f64)
+                io[2 * i + 1] = ti.cast(self.node_f[k][1], ti.f64)
+            elif which == NODE_CIS:
+                io[i] = ti.cast(self.node_cis[k], ti.f64)
+            elif which == NODE_INV_MASS:
+                io[i] = ti.cast(self.node_inv_mass[k], ti.f64)
+
+    def write_nodes(self, b: int, which: int, a: np.ndarray) -> None:
+        """Strip b's node field `which` (NODE_*) = a, (N, NODE_WIDTH[which])."""
+        self.evaluate_kernel(b, np.ascontiguousarray(a, dtype=np.float64).reshape(-1),
+                             EVAL_PUT | which << EVAL_PUT_SHIFT)
+
+    def read_nodes(self, b: int, which: int, a: np.ndarray) -> None:
+        """a, (N, NODE_WIDTH[which]) C-contiguous float64 = strip b's node field `which`."""
+        self.evaluate_kernel(b, a.reshape(-1), EVAL_GET | which << EVAL_GET_SHIFT)
 
     def strip(self, b: int) -> StripAccess:
         """Strip b (0 is the Engine itself)."""
@@ -276,8 +349,9 @@ class Engine(StripAccess):
     # ---- kernels ---------------------------------------------------------------------
     # Per-strip kernels take the strip b; node i of it is entry b N + i.
     @ti.func
-    def force_pass(self, b):
-        N, E = self.node_count, self.elem_count
+    def force_pass(self, b, run):
+        """run = 0 loops over nothing (a runtime switch that keeps the loops outermost)."""
+        N, E = self.node_count * run, self.elem_count * run
         for i in range(b * N, b * N + N):
             self.node_f[i] = ti.Vector([0.0, 0.0])
         if ti.static(self.deterministic):  # inside one serial task: sum in locals, in order
@@ -287,77 +361,80 @@ class Engine(StripAccess):
                 w_el, w_nem, w_visc = self.element_forces(e, False)
                 elastic += w_el
                 nematic += w_nem
-            self.energy_elastic[b] = elastic
-            self.energy_nematic[b] = nematic
+            if run:
+                self.energy_elastic[b] = elastic
+                self.energy_nematic[b] = nematic
         else:
-            self.energy_elastic[b] = 0.0
-            self.energy_nematic[b] = 0.0
+            if run:
+                self.energy_elastic[b] = 0.0
+                self.energy_nematic[b] = 0.0
             for e in range(b * E, b * E + E):
                 w_el, w_nem, w_visc = self.element_forces(e, True)
                 self.energy_elastic[b] += w_el
                 self.energy_nematic[b] += w_nem
 
     @ti.func
-    def forces_in_order(self, b):
+    def forces_in_order(self, b, run):
         if ti.static(self.deterministic):
             # one serial block: a fixed sum order, and no task dispatch per loop (each
             # top-level loop or statement is a task costing tens of microseconds)
             ti.loop_config(serialize=True)
             for _ in range(1):
-                self.force_pass(b)
+                self.force_pass(b, run)
         else:
-            self.force_pass(b)
+            self.force_pass(b, run)
 
     @ti.kernel
-    def evaluate_kernel(self, b: ti.i32, x: ti.types.ndarray(dtype=ti.f64, ndim=2),
-                        f: ti.types.ndarray(dtype=ti.f64, ndim=2),
-                        out: ti.types.ndarray(dtype=ti.f64, ndim=1), mode: ti.i32):
-        """Strip b's forces -dU/dx and energies (node_f, energy_*), after writing x into its
-        positions (mode & EVAL_PLACE; & EVAL_REST: velocities zeroed); then the report (&
-        EVAL_REPORT) or a take of the status flags (& EVAL_TAKE_FLAGS); out = [elastic,
-        nematic, status, report...]; f = the forces (& EVAL_FORCES).  One kernel for every
-        force pass the host asks for: each kernel that inlines the element loop costs ~0.8 s of
-        Taichi's front end per process, and the numpy in and out through arguments here save
-        ~0.4 ms an evaluation against from_numpy / to_numpy."""
+    def evaluate_kernel(self, b: ti.i32, io: ti.types.ndarray(dtype=ti.f64, ndim=1), mode: ti.i32):
+        """Every host transfer and force pass of strip b, by the bits of mode (EVAL_*): write
+        io into node field `put` (& EVAL_REST: velocities zeroed); the forces -dU/dx and
+        energies (node_f, energy_*; & EVAL_PASS) with io[2 N:] = [elastic, nematic, status];
+        then the report (& EVAL_REPORT, io[2 N + 3:]) or a take of the status flags (&
+        EVAL_TAKE_FLAGS); io = node field `get` (& EVAL_GET).  One kernel for all of them, and
+        one array: a kernel costs Taichi's front end (~0.8 s for one that inlines the element
+        loop) and ~0.1 s of loading a process, a field's from_numpy / to_numpy is a kernel of
+        its own, and each array argument adds ~20 us to the ~70 us of a launch."""
         N = self.node_count
+        put = (mode >> EVAL_PUT_SHIFT) & 15
+        get = (mode >> EVAL_GET_SHIFT) & 15
         ti.loop_config(serialize=True)
         for _ in range(1):
-            if mode & EVAL_PLACE:
-                for i in range(N):
-                    self.node_x[b * N + i] = ti.Vector([ti.cast(x[i, 0], self.real),
-                                                        ti.cast(x[i, 1], self.real)])
-                    if mode & EVAL_REST:
+            if mode & EVAL_PUT:
+                self.put_nodes(b, put, io)
+                if mode & EVAL_REST:
+                    for i in range(N):
                         self.node_v[b * N + i] = ti.Vector([0.0, 0.0])
-        self.forces_in_order(b)
+        self.forces_in_order(b, 1 if mode & EVAL_PASS else 0)
         ti.loop_config(serialize=True)
         for _ in range(1):
-            out[0] = ti.cast(self.energy_elastic[b], ti.f64)
-            out[1] = ti.cast(self.energy_nematic[b], ti.f64)
-            out[2] = ti.cast(self.status[b], ti.f64)
-            if mode & EVAL_REPORT:
-                self.fill_report(b)
-                for k in ti.static(range(len(REPORT_KEYS))):
-                    out[3 + k] = ti.cast(self.report[b, k], ti.f64)
-            elif mode & EVAL_TAKE_FLAGS:
-                self.status[b] = 0
-            if mode & EVAL_FORCES:
-                for i in range(N):
-                    f[i, 0] = ti.cast(self.node_f[b * N + i][0], ti.f64)
-                    f[i, 1] = ti.cast(self.node_f[b * N + i][1], ti.f64)
+            if mode & EVAL_PASS:
+                io[2 * N] = ti.cast(self.energy_elastic[b], ti.f64)
+                io[2 * N + 1] = ti.cast(self.energy_nematic[b], ti.f64)
+                io[2 * N + 2] = ti.cast(self.status[b], ti.f64)
+                if mode & EVAL_REPORT:
+                    self.fill_report(b)
+                    for k in ti.static(range(len(REPORT_KEYS))):
+                        io[2 * N + 3 + k] = ti.cast(self.report[b, k], ti.f64)
+                elif mode & EVAL_TAKE_FLAGS:
+                    self.status[b] = 0
+            if mode & EVAL_GET:
+                self.get_nodes(b, get, io)
 
     def evaluate_strip(self, b: int, x: np.ndarray | None = None, rest: bool = False,
                        report: bool = False, take_flags: bool = False,
                        forces: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """evaluate_kernel on strip b (x: positions to place first, or None): (its forces
-        (N, 2) [N/m] if `forces`, out) as numpy, freshly allocated."""
-        mode = ((EVAL_PLACE if x is not None else 0) | (EVAL_REST if rest else 0)
+        """The force pass on strip b (x: positions to place first, or None): (its forces
+        (N, 2) [N/m] if `forces` (else empty), out = [elastic, nematic, status, report...])."""
+        mode = (EVAL_PASS | (EVAL_PUT if x is not None else 0) | (EVAL_REST if rest else 0)
                 | (EVAL_REPORT if report else 0) | (EVAL_TAKE_FLAGS if take_flags else 0)
-                | (EVAL_FORCES if forces else 0))
-        f = np.zeros((self.node_count, 2)) if forces else self._no_nodes
-        out = np.zeros(3 + len(REPORT_KEYS))
-        self.evaluate_kernel(b, self._no_nodes if x is None else np.ascontiguousarray(x, dtype=np.float64),
-                             f, out, mode)
-        return f, out
+                | (EVAL_GET if forces else 0) | NODE_POSITION << EVAL_PUT_SHIFT
+                | NODE_FORCE << EVAL_GET_SHIFT)
+        n2 = 2 * self.node_count
+        io = np.empty(n2 + EVAL_OUT)
+        if x is not None:
+            io[:n2] = np.asarray(x, dtype=np.float64).reshape(-1)
+        self.evaluate_kernel(b, io, mode)
+        return io[:n2].reshape(-1, 2) if forces else io[:0], io[n2:]
 
     def forces_kernel(self, b: int) -> None:
         """Fill strip b's node_f with -dU/dx and its elastic/nematic energies."""
@@ -370,14 +447,6 @@ class Engine(StripAccess):
         report = dict(zip(REPORT_KEYS, (float(v) for v in out[3:])))
         report["status"] = int(round(report["status"]))
         return report
-
-    @ti.kernel
-    def compute_kinetic(self, b: ti.i32):
-        self.energy_kinetic[b] = 0.0
-        N = self.node_count
-        ti.loop_config(serialize=self.deterministic)
-        for i in range(b * N, b * N + N):
-            self.energy_kinetic[b] += 0.5 * self.node_mass[i] * self.node_v[i].norm_sqr()
 
     @ti.func
     def kick_drift(self, i, dt):

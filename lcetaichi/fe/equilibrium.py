@@ -24,7 +24,6 @@ import weakref
 import numpy as np
 import qdldl
 import scipy.sparse as sp
-from scipy.sparse.linalg import LinearOperator, eigsh
 
 from lcetaichi.fe.measure import largest_move
 from lcetaichi.fe.report import STATUS_INVERTED, STATUS_LOCKUP, STATUS_NONFINITE
@@ -207,6 +206,7 @@ class Equilibrium:
                                             else factor.project(start))
             if found is not None:
                 return found[0] - factor.shift, found[1]
+        from scipy.sparse.linalg import LinearOperator, eigsh  # rarely needed; ~0.1 s to import
         n = factor.matrix.shape[0]
         op = LinearOperator((n, n), matvec=factor.solve, dtype=np.float64)
         M = sp.diags(self.mass)

@@ -16,12 +16,25 @@ from lcetaichi.fe.mesh import StripMesh
 
 
 def mode_amplitude(prestrain: float) -> float:
-    """Slope amplitude A with J0(A) = 1 - prestrain (first zero of J0 is at 2.405)."""
+    """Slope amplitude A with J0(A) = 1 - prestrain (first zero of J0 is at 2.405).
+
+    Newton's method on J0 (J0' = -J1), from the small-angle root 2 sqrt(prestrain): J0 is
+    decreasing and concave where it starts (A < 1.84) and its convex tail is short, so the
+    iteration converges monotonically in a few steps.  Not scipy.optimize.brentq:
+    importing scipy.optimize costs ~0.3 s of every run's start."""
     if prestrain <= 0.0:
         return 0.0
-    from scipy.optimize import brentq  # here: scipy.optimize costs ~0.5 s of every run's start
-    from scipy.special import j0
-    return float(brentq(lambda a: j0(a) - (1.0 - prestrain), 0.0, 2.4048))
+    if prestrain >= 1.0:
+        raise ValueError(f"prestrain must be below 1, got {prestrain}")
+    from scipy.special import j0, j1
+    target = 1.0 - prestrain
+    a = min(2.0 * np.sqrt(prestrain), 2.4048)
+    for _ in range(50):
+        step = (j0(a) - target) / j1(a)
+        a = min(a + step, 2.4048)
+        if abs(step) <= 1e-15 * a:
+            break
+    return float(a)
 
 
 def buckled_positions(mesh: StripMesh, boundary: str, prestrain: float, initial: str,

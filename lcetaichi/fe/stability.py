@@ -12,13 +12,13 @@ zeta = eta omega_max / (K + 4 mu / 3) and lowers the limit to (2 / omega)(sqrt(1
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse.linalg import LinearOperator, eigsh
 
 from lcetaichi.fe.engine import Engine
 
 
 def max_frequency(engine: Engine, relative_step: float = 1e-6) -> float:
     """omega_max [rad/s] of the engine linearised at its current positions (free nodes only)."""
+    from scipy.sparse.linalg import LinearOperator, eigsh  # here: a quasi-static run needs none
     x0 = engine.positions()
     v0 = engine.velocities()
     free = np.ones(engine.node_count, dtype=bool)

@@ -6,6 +6,12 @@ of strip b of a batched Engine, which a Simulation drives as it would a whole En
 
 import numpy as np
 
+from lcetaichi.fe.report import ENERGY_KEYS, REPORT_KEYS
+
+# The node fields Engine.read_nodes / write_nodes move to and from numpy, and their widths.
+NODE_POSITION, NODE_VELOCITY, NODE_FORCE, NODE_CIS, NODE_INV_MASS = range(5)
+NODE_WIDTH = (2, 2, 2, 1, 1)
+
 
 class StripAccess:
     """The host-side API of one strip of an Engine (numpy in and out, SI units), a mixin.
@@ -13,42 +19,46 @@ class StripAccess:
     Needs: pool (the Engine that holds the fields), strip_index, node_base, node_count, mesh,
     material, mass, prescribed."""
 
-    # ---- reading and writing this strip's slice of a field -----------------------------
-    def _read(self, field) -> np.ndarray:
-        a = field.to_numpy()
-        if self.pool.strips == 1:
-            return a
-        return a[self.node_base:self.node_base + self.node_count].copy()
+    # ---- reading and writing this strip's slice of a node field -----------------------
+    def _read(self, which: int) -> np.ndarray:
+        """Node field `which` (engine.NODE_*) of this strip, (N, 2) or (N,), a fresh array."""
+        a = np.empty((self.node_count, NODE_WIDTH[which]))
+        self.pool.read_nodes(self.strip_index, which, a)
+        return a if NODE_WIDTH[which] > 1 else a.reshape(-1)
 
-    def _write(self, field, values) -> None:
-        if self.pool.strips == 1:
-            field.from_numpy(np.ascontiguousarray(values, dtype=np.float64))
-            return
-        a = field.to_numpy()
-        a[self.node_base:self.node_base + self.node_count] = values
-        field.from_numpy(a)
+    def _write(self, which: int, values) -> None:
+        a = np.ascontiguousarray(np.broadcast_to(np.asarray(values, dtype=np.float64).reshape(
+            self.node_count, -1), (self.node_count, NODE_WIDTH[which])))
+        self.pool.write_nodes(self.strip_index, which, a)
 
     def positions(self) -> np.ndarray:
-        return self._read(self.pool.node_x)
+        return self._read(NODE_POSITION)
 
     def velocities(self) -> np.ndarray:
-        return self._read(self.pool.node_v)
+        return self._read(NODE_VELOCITY)
 
     def cis(self) -> np.ndarray:
-        return self._read(self.pool.node_cis)
+        return self._read(NODE_CIS)
 
     def nodal_forces(self) -> np.ndarray:
         """node_f as it stands (no recompute)."""
-        return self._read(self.pool.node_f)
+        return self._read(NODE_FORCE)
 
     def forces(self) -> np.ndarray:
         self.compute_forces()
         return self.nodal_forces()
 
+    def place(self, x) -> None:
+        """Positions x, nothing else (velocities and forces stay as they were)."""
+        self._write(NODE_POSITION, x)
+
     def set_positions(self, x, v=None) -> None:
-        self._write(self.pool.node_x, np.asarray(x, dtype=np.float64))
-        self._write(self.pool.node_v, np.zeros((self.node_count, 2)) if v is None
-                    else np.asarray(v, dtype=np.float64))
+        """Positions x and velocities v (default zero), and the forces there."""
+        if v is None:  # one launch
+            self.pool.evaluate_strip(self.strip_index, x, rest=True)
+            return
+        self._write(NODE_POSITION, x)
+        self._write(NODE_VELOCITY, v)
         self.compute_forces()
 
     def evaluate(self, x) -> tuple[np.ndarray, float, int]:
@@ -60,15 +70,15 @@ class StripAccess:
         return f, float(out[0] + out[1]), int(round(out[2]))
 
     def set_cis(self, cis) -> None:
-        self._write(self.pool.node_cis, np.broadcast_to(np.asarray(cis, dtype=np.float64),
-                                                        (self.node_count,)).copy())
+        self._write(NODE_CIS, np.broadcast_to(np.asarray(cis, dtype=np.float64),
+                                              (self.node_count,)))
 
     def set_state(self, x, v, cis, f, dissipated: float) -> None:
         """Put back a saved state exactly (a checkpoint): forces as saved, not recomputed."""
-        self._write(self.pool.node_x, x)
-        self._write(self.pool.node_v, v)
-        self._write(self.pool.node_cis, cis)
-        self._write(self.pool.node_f, f)
+        self._write(NODE_POSITION, x)
+        self._write(NODE_VELOCITY, v)
+        self._write(NODE_CIS, cis)
+        self._write(NODE_FORCE, f)
         self.dissipated = dissipated
 
     @property
@@ -85,15 +95,15 @@ class StripAccess:
         inv = 1.0 / self.mass
         inv[nodes] = 0.0
         self.prescribed = nodes
-        self._write(self.pool.node_inv_mass, inv)
+        self._write(NODE_INV_MASS, inv)
         if len(nodes):
             x = self.positions()
             v = self.velocities()
             if targets is not None:
                 x[nodes] = targets
             v[nodes] = 0.0
-            self._write(self.pool.node_x, x)
-            self._write(self.pool.node_v, v)
+            self._write(NODE_POSITION, x)
+            self._write(NODE_VELOCITY, v)
 
     # ---- kernels on this strip ------------------------------------------------------
     def compute_forces(self) -> None:
@@ -135,16 +145,13 @@ class StripAccess:
     def energies(self) -> dict:
         """Elastic (Gent + bulk), nematic, kinetic and dissipated energy per unit depth [J/m].
 
-        Recomputes node_f at the current positions (harmless: it is what advance expects)."""
-        b = self.strip_index
-        self.compute_forces()
-        self.pool.compute_kinetic(b)
-        return {
-            "energy_elastic": float(self.pool.energy_elastic[b]),
-            "energy_nematic": float(self.pool.energy_nematic[b]),
-            "energy_kinetic": float(self.pool.energy_kinetic[b]),
-            "energy_dissipated": float(self.pool.energy_dissipated[b]),
-        }
+        Recomputes node_f at the current positions (harmless: it is what advance expects);
+        the status flags stay as they were."""
+        out = self.pool.evaluate_strip(self.strip_index, report=True)[1]
+        report = dict(zip(REPORT_KEYS, (float(v) for v in out[3:])))
+        if report["status"]:  # the report takes the flags: put them back
+            self.raise_status(int(round(report["status"])))
+        return {k: report[k] for k in ENERGY_KEYS}
 
 
 class StripView(StripAccess):

@@ -340,8 +340,10 @@ class LightModel:
     # ---- Beer pass: given n_t at the nodes ---------------------------------------------
     @ti.func
     def node_beer(self, n, x: ti.template(), cis: ti.template(), col_start: ti.template(),
-                  col_count: ti.template(), bin_tri: ti.template(), x0, w, ncols, I0, inv_d, base):
-        """Node n's intensity (x and cis hold this mesh's node i at entry base + i)."""
+                  col_count: ti.template(), bin_tri: ti.template(), x0, w, ncols, I0, inv_d, base,
+                  blend):
+        """Node n's intensity (x and cis hold this mesh's node i at entry base + i); blend:
+        the mean of it and the intensity node_intensity holds."""
         p = x[base + n]
         k = self.node_column(p[0], x0, w, ncols)
         tau_r = 0.0
@@ -360,19 +362,24 @@ class LightModel:
                         tau_r += 0.5 * length * (vlo + vtop)
                     else:
                         tau_l += 0.5 * length * (vlo + vtop)
-        self.node_intensity[n] = I0 * self.lit_at(p[0]) * ti.exp(-ti.max(tau_r, tau_l) * inv_d)
+        I = I0 * self.lit_at(p[0]) * ti.exp(-ti.max(tau_r, tau_l) * inv_d)
+        if blend:
+            I = 0.5 * (self.node_intensity[n] + I)
+        self.node_intensity[n] = I
 
     @ti.kernel
     def compute_intensity_beer(self, x: ti.template(), cis: ti.template(), col_start: ti.template(),
                     col_count: ti.template(), bin_tri: ti.template(), x0: float, w: float,
-                    ncols: ti.i32, I0: float, inv_d: float, base: ti.i32):
+                    ncols: ti.i32, I0: float, inv_d: float, base: ti.i32, blend: ti.i32):
         for n in range(self.node_count):
-            self.node_beer(n, x, cis, col_start, col_count, bin_tri, x0, w, ncols, I0, inv_d, base)
+            self.node_beer(n, x, cis, col_start, col_count, bin_tri, x0, w, ncols, I0, inv_d, base,
+                           blend)
 
     @ti.kernel
     def beer_serial(self, x: ti.template(), cis: ti.template(), col_count: ti.template(),
                     col_start: ti.template(), col_cursor: ti.template(), bin_tri: ti.template(),
-                    w: float, I0: float, inv_d: float, col_cap: ti.i32, bin_cap: ti.i32, base: ti.i32):
+                    w: float, I0: float, inv_d: float, col_cap: ti.i32, bin_cap: ti.i32, base: ti.i32,
+                    blend: ti.i32):
         """The whole Beer pass (extent, binning, rays) as one serial task, for a CPU: the
         multi-kernel path pays a launch and a task dispatch per loop, which at draft meshes
         costs more than the pass.  Triangles enter their bins in index order, so the sums run
@@ -403,16 +410,18 @@ class LightModel:
                         self.fill_into(x, col_cursor, bin_tri, x0, w, ncols, base)
                         for n in range(self.node_count):
                             self.node_beer(n, x, cis, col_start, col_count, bin_tri, x0, w, ncols,
-                                           I0, inv_d, base)
+                                           I0, inv_d, base, blend)
 
-    def compute_beer(self, x, cis, intensity: float, depth: float, base: int = 0) -> None:
+    def compute_beer(self, x, cis, intensity: float, depth: float, base: int = 0,
+                     blend: bool = False) -> None:
         """node_intensity from configuration x (vec2 field) and cis fraction field cis (this
-        mesh's node i at entry base + i of both)."""
+        mesh's node i at entry base + i of both); blend: the mean of that and the intensity
+        node_intensity holds (a second-order update's mean of two passes)."""
         if self.serial:
             for _ in range(4):
                 self.beer_serial(x, cis, self.col_count, self.col_start, self.col_cursor, self.bin_tri,
                                  self.column_width, float(intensity), 1.0 / float(depth),
-                                 self.col_capacity, self.bin_capacity, base)
+                                 self.col_capacity, self.bin_capacity, base, int(blend))
                 flag = int(self.pass_flag[None])
                 if flag == 0:
                     return
@@ -425,7 +434,8 @@ class LightModel:
             raise RunError("light: could not size the column bins")  # unreachable in practice
         self.bin(x, base)
         self.compute_intensity_beer(x, cis, self.col_start, self.col_count, self.bin_tri, self.x0,
-                         self.column_width, self.ncols, float(intensity), 1.0 / float(depth), base)
+                         self.column_width, self.ncols, float(intensity), 1.0 / float(depth), base,
+                         int(blend))
 
     # ---- steady Corbett-Warner march -------------------------------------------------
     @ti.func

@@ -53,8 +53,10 @@ class CisDriver:
             value = np.asarray(state[k])
             setattr(self, k, value.item() if value.ndim == 0 else value)
 
-    def before_chunk(self, t_stage: float, dt_chunk: float) -> None:
-        """t_stage, dt_chunk: mechanical seconds since the stage start, and of the chunk."""
+    def before_chunk(self, t_stage: float, dt_chunk: float, forces: bool = True) -> None:
+        """t_stage, dt_chunk: mechanical seconds since the stage start, and of the chunk.
+        forces: leave node_f at the new cis field (what an explicit step needs; a quasi-static
+        step evaluates the forces at its own positions)."""
 
     def steady(self) -> bool:
         return True
@@ -80,12 +82,13 @@ class PrescribedCis(CisDriver):
         if self.ramp <= sim.dt * sim.record_steps:  # shorter than a chunk: set it at once
             self.before_chunk(0.0, self.ramp)
 
-    def before_chunk(self, t_stage: float, dt_chunk: float) -> None:
+    def before_chunk(self, t_stage: float, dt_chunk: float, forces: bool = True) -> None:
         if self.done:
             return
         cis, f = ramped_cis(self.start, self.target, t_stage + dt_chunk, self.ramp)
         self.sim.engine.set_cis(cis)
-        self.sim.engine.compute_forces()
+        if forces:
+            self.sim.engine.compute_forces()
         self.done = f >= 1.0
 
     def steady(self) -> bool:
@@ -142,19 +145,27 @@ class LightDriver(CisDriver):
     def __init__(self, sim, stage):
         super().__init__(sim, stage)
         light = sim.scene.light
-        self.model = light_model(sim)
+        self._model = None
         self.illumination = stage_illumination(sim, stage)
         self.tau = light.cis_lifetime
         self.saturation = light.saturation_intensity
         self.depth = light.penetration_depth
         self.tolerance = sim.scene.dynamics.steady_tolerance
-        self.model.set_illumination(self.illumination, 0.0)
-        self.model.residual[None] = FAR  # not steady before the first update
         self.t_end = 0.0  # physical time since the stage start reached by the updates
         self._dark_filled = False
         self.settled = (not self.illumination.lit) and float(np.max(sim.engine.cis())) == 0.0
 
-    def before_chunk(self, t_stage: float, dt_chunk: float) -> None:
+    @property
+    def model(self) -> LightModel:
+        """The light's fields and kernels, built at first use: a dark stage on an all-trans
+        strip never needs them (~0.3 s of kernels and fields a process)."""
+        if self._model is None:
+            self._model = light_model(self.sim)
+            self._model.set_illumination(self.illumination, 0.0)
+            self._model.residual[None] = FAR  # not steady before the first update
+        return self._model
+
+    def before_chunk(self, t_stage: float, dt_chunk: float, forces: bool = True) -> None:
         mps = self.sim.mech_per_second
         t0, dt = t_stage / mps, dt_chunk / mps
         tm = t0 + 0.5 * dt
@@ -173,29 +184,27 @@ class LightDriver(CisDriver):
                 model.node_intensity.fill(0.0)
                 self._dark_filled = True
         model.isomerize(eng.pool.node_cis, dt, self.tau, self.saturation, eng.node_base)
-        eng.compute_forces()
         if not ill.lit and float(model.cis_max[None]) < 1e-14:
             eng.set_cis(0.0)
-            eng.compute_forces()
             self.settled = True
+        if forces:
+            eng.compute_forces()
 
     def correct(self, cis_start, t_stage: float, dt_chunk: float) -> bool:
         """Second order in time (the quasi-static solver's corrector): redo the last update from
         `cis_start` with the mean of the intensity it used and the intensity through the state
         the engine holds now (the geometry and cis field at the step's end).  False, changing
-        nothing, where the light is off."""
+        nothing, where the light is off.  node_f is left as it was (Newton evaluates next)."""
         mps = self.sim.mech_per_second
         tm = (t_stage + 0.5 * dt_chunk) / mps
         ill, model, eng = self.illumination, self.model, self.sim.engine
         intensity = ill.intensity_at(tm)
         if not (ill.lit and intensity > 0.0):
             return False
-        first = model.node_intensity.to_numpy()
-        model.compute_beer(eng.pool.node_x, eng.pool.node_cis, intensity, self.depth, eng.node_base)
-        model.node_intensity.from_numpy(0.5 * (first + model.node_intensity.to_numpy()))
+        model.compute_beer(eng.pool.node_x, eng.pool.node_cis, intensity, self.depth, eng.node_base,
+                           blend=True)
         eng.set_cis(cis_start)
         model.isomerize(eng.pool.node_cis, dt_chunk / mps, self.tau, self.saturation, eng.node_base)
-        eng.compute_forces()
         return True
 
     def steady(self) -> bool:
