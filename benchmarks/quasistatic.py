@@ -3,6 +3,7 @@
     python benchmarks/quasistatic.py equivalence OUT   # every shipped scene in both modes, draft
     python benchmarks/quasistatic.py rlimit OUT        # explicit R = 150, 300, 600 vs quasi-static
     python benchmarks/quasistatic.py mesh OUT          # quasi-static rows 2, 3, 4, 6
+    python benchmarks/quasistatic.py mesh-offset OUT   # the same, node mask edges, 8 um offset
     python benchmarks/quasistatic.py timing OUT        # time to answer, end to end, render off
     python benchmarks/quasistatic.py table OUT         # print the markdown tables of OUT/*.json
     ... --explicit-from DIR    # equivalence / rlimit: the explicit rows of an earlier OUT (the
@@ -137,6 +138,19 @@ def part_mesh(out: Path) -> None:
             save(out, "mesh", rows)
 
 
+def part_mesh_offset(out: Path) -> None:
+    """The snap time's mesh convergence once the imperfection dominates the mesh's own
+    asymmetries: node mask edges and an 8 um mask offset (the default 2 um leaves the fold
+    time steeply dependent on the asymmetry; docs/quasistatic.md, mesh convergence)."""
+    rows = []
+    for rows_ in (2, 3, 4, 6):
+        row = run(HEADLINE, out / "runs" / f"mesh-offset-{rows_}", *QS, "--set", f"mesh.rows={rows_}",
+                  "--set", 'light.mask_edge="node"', "--set", "light.mask_offset_um=8")
+        row["rows"] = rows_
+        rows.append(row)
+        save(out, "mesh-offset", rows)
+
+
 def part_timing(out: Path) -> None:
     rows = []
     cases = [("headline, rows 4", HEADLINE, ["--set", "mesh.rows=4"]),
@@ -176,7 +190,7 @@ def print_tables(out: Path) -> None:
                 return f"{r['initial_state']} -> {r['final_state']}" + (" (snap)" if r["snapped"] else "")
             print(f"| {scene} | {outcome(e)} | {outcome(q)} | {fmt(e.get('snap_time_after_light_s'))} / "
                   f"{fmt(q.get('snap_time_after_light_s'))} | {fmt(e.get('wall_s'), 3)} / {fmt(q.get('wall_s'), 3)} |")
-    for part, key in (("rlimit", "R"), ("mesh", "rows"), ("timing", "case")):
+    for part, key in (("rlimit", "R"), ("mesh", "rows"), ("mesh-offset", "rows"), ("timing", "case")):
         path = out / f"{part}.json"
         if not path.exists():
             continue
@@ -192,7 +206,7 @@ def print_tables(out: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("part", choices=["equivalence", "rlimit", "mesh", "timing", "table", "all",
+    parser.add_argument("part", choices=["equivalence", "rlimit", "mesh", "mesh-offset", "timing", "table", "all",
                                          "redo-drift"])
     parser.add_argument("out", type=Path)
     parser.add_argument("--explicit-from", type=Path, metavar="DIR",
@@ -200,7 +214,7 @@ def main() -> None:
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     parts = {"equivalence": part_equivalence, "rlimit": part_rlimit, "mesh": part_mesh,
-             "timing": part_timing}
+             "mesh-offset": part_mesh_offset, "timing": part_timing}
     if args.part == "table":
         print_tables(args.out)
     elif args.part == "redo-drift":

@@ -107,6 +107,31 @@ def test_no_equilibrium_stops_with_the_cause_and_no_nan(tmp_path, monkeypatch):
                 assert np.all(np.isfinite(tr[key])), key
 
 
+def test_a_newton_failure_at_a_stable_state_is_left_to_the_dynamics(reference, tmp_path, monkeypatch):
+    """Newton finds no equilibrium past t = 0.5 s, far from the fold (the strip stable): the dynamics
+    runs from there, the strip settles back, that 'snap' is struck off and the path goes on to
+    the same fold; with no probe allowed the run stops and says why."""
+    summary_ref, _ = reference
+    original = quasistatic._try_step
+
+    def fails_for_a_while(sim, eq, path, driver, t0, dt, x):
+        if sim.time + dt / sim.mech_per_second > 0.5 and sim.time < 0.5005:
+            path.unstable, path.jumped = None, False
+            eq.last_reason = "Newton did not converge (test)"
+            return None  # as a rejected step leaves it: nothing changed
+        return original(sim, eq, path, driver, t0, dt, x)
+
+    monkeypatch.setattr(quasistatic, "_try_step", fails_for_a_while)
+    summary = runner.run_scene(lit_scene(), tmp_path / "probe", quiet=True)
+    assert summary["status"] == "completed" and summary["final_state"] == "up"
+    assert summary["dynamic_steps"] > summary_ref["dynamic_steps"]  # the probe's dynamics
+    assert summary["fold_time_after_light_s"] == pytest.approx(summary_ref["fold_time_after_light_s"],
+                                                               rel=2e-3)
+    monkeypatch.setattr(quasistatic, "MAX_PROBES", 0)
+    with pytest.raises(RunError, match="although the strip is still stable.*settled back 0 times"):
+        runner.run_scene(lit_scene(), tmp_path / "stop", quiet=True)
+
+
 def test_dark_clamped_strip_matches_the_explicit_steady_state(tmp_path):
     """The dark equilibrium is a single Newton solve; the explicit relaxation reaches the same
     state (tests/test_scenes_run checks the explicit one against the elastica)."""

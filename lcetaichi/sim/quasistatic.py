@@ -66,6 +66,9 @@ SNAP_MIN_RADIANS = 10.0
 SNAP_MAX_RADIANS = 4000.0
 # A generalized-alpha step of the snap moves no node by much more than this fraction of h0.
 SNAP_MOVE_FRACTION = 0.25
+# Newton failures at a stable state that the dynamics may settle back from in one stage before
+# the run stops (each probe runs the dynamics for at least SNAP_MIN_RADIANS).
+MAX_PROBES = 20
 # Accepted steps between checkpoints (when output.checkpoint_steps > 0), and the least wall
 # time between two [s]: a checkpoint holds the whole record so far (a compressed write of
 # ~0.1 s at rows 4), which a run of a few seconds should not pay ten times.
@@ -98,6 +101,7 @@ class PathState:
         self.unstable = None  # the last step's unstable equilibrium nearby (its Factor), if any
         self.jumped = False  # the last step's Newton landed farther than JUMP_FRACTION h0
         self.window_off = False  # this stage had a snap that went nowhere: no lambda^2 window
+        self.probes = 0  # dynamics runs after a Newton failure at a stable state, this stage
 
     def get_state(self) -> dict:
         state = {k: np.asarray(getattr(self, k)) for k in self.keys if k != "mode"}
@@ -167,7 +171,7 @@ def _stage(sim, eq: Equilibrium, path: PathState, recorder, k: int, reports: lis
         path.factor = eq.factor(kept if kept.size else x, eng.cis())
     else:
         x = _settle(sim, eq, path, recorder, k, first=(k == 0))
-        path.window_off = False
+        path.window_off, path.probes = False, 0
         path.dt = min(path.dt, FIRST_STEP_TAU * scene.light.cis_lifetime) if stage.cis_fraction is None \
             else getattr(driver, "ramp", path.dt) / 20.0
         path.lam_ref = path.lam
@@ -201,11 +205,18 @@ def _stage(sim, eq: Equilibrium, path: PathState, recorder, k: int, reports: lis
                 x = yield from _fold(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
                 continue
             if not _at_fold(sim, path):
-                raise RunError(
-                    f"quasi-static: no equilibrium at t = {sim.time + dt:.6g} s although the strip "
-                    f"is still stable (lowest eigenvalue {path.lam:.4g} 1/s^2, "
-                    f"{path.lam / path.lam_ref:.3g} of the stage's first): {eq.last_reason}; try "
-                    f"dynamics.solver = \"explicit\"")
+                # no equilibrium within MIN_STEP_S although the strip is stable (no mode near
+                # zero): Newton's failure is no proof of a fold, so the dynamics decides - the
+                # strip snaps, or settles close by and the steps go on (a snap that went
+                # nowhere is struck off).  Screen 542 um / 96.8 mW/cm^2 at rows 3 ends so.
+                path.probes += 1
+                if path.probes > MAX_PROBES:
+                    raise RunError(
+                        f"quasi-static: no equilibrium at t = {sim.time + dt:.6g} s although the "
+                        f"strip is still stable (lowest eigenvalue {path.lam:.4g} 1/s^2, "
+                        f"{path.lam / path.lam_ref:.3g} of the stage's first), and the dynamics "
+                        f"settled back {MAX_PROBES} times: {eq.last_reason}; try "
+                        f"dynamics.solver = \"explicit\"")
             x = yield from _fold(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
             continue
         x = step
@@ -279,7 +290,7 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
     cis_old = eng.cis()
     t_old = sim.time_mech
     path.unstable, path.jumped = None, False
-    driver.before_chunk(t_old - t0, dt)
+    driver.before_chunk(t_old - t0, dt, forces=False)
     cis = eng.cis()
     change = float(np.max(np.abs(cis - cis_old))) if cis.size else 0.0
     if change > 2.0 * sim.scene.dynamics.cis_step and dt > MIN_STEP_S:
@@ -290,7 +301,7 @@ def _try_step(sim, eq: Equilibrium, path: PathState, driver, t0: float, dt: floa
     if hasattr(driver, "correct"):
         # Heun: redo the update with the mean of the step's start intensity and the end's, seen
         # through the predicted geometry (the secant: its O(dt^2) error keeps second order)
-        eq.evaluate(guess)
+        eng.place(guess)
         if driver.correct(cis_old, t_old - t0, dt):
             cis = eng.cis()
     try:
@@ -481,8 +492,8 @@ def _implicit_snap(sim, eq, path, recorder, driver, k, t0, on_chunk, watch):
     state = alpha.start(eng.positions(), np.zeros(int(eq.free.sum())), eng.cis())
     while watch.running():
         cis_old = eng.cis()
-        eng.set_positions(state.x)
-        driver.before_chunk(sim.time_mech - t0, dt)
+        eng.place(state.x)  # the light sees the step's start (Newton may have left it elsewhere)
+        driver.before_chunk(sim.time_mech - t0, dt, forces=False)
         new = alpha.step(state, dt, eng.cis())
         if new is None:
             eng.set_cis(cis_old)
