@@ -127,7 +127,9 @@ def _import_optional(name: str):
         raise
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only_run: bool = False) -> argparse.ArgumentParser:
+    """Every command's parser; only_run: the run command's alone (what `lcetaichi run ...`
+    needs: importing the other commands' modules costs ~0.1 s of every run's start)."""
     # one-line usage errors for every command (sub-parsers inherit the class)
     parser = OneLineParser(
         prog="lcetaichi", description="Light-driven snap-through of pre-strained LCE strips.")
@@ -135,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
     _register_run(subparsers)
-    for name in EXTRA_COMMANDS:
+    for name in ([] if only_run else EXTRA_COMMANDS):
         module = _import_optional(name)
         if module is not None:
             module.register(subparsers)
@@ -143,12 +145,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(only_run=argv[:1] == ["run"])
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version and usage errors: argparse has printed them
         return e.code if isinstance(e.code, int) else EXIT_ERROR
-    args.command_line = ["lcetaichi", *(sys.argv[1:] if argv is None else argv)]
+    args.command_line = ["lcetaichi", *argv]
     try:
         code = args.func(args)
     except KeyboardInterrupt:

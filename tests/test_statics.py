@@ -84,13 +84,16 @@ def test_up_and_down_are_mirror_images_with_equal_energy():
 @pytest.mark.parametrize("prestrain", [1e-6, 0.01, 0.3, 0.7, 0.99])
 def test_seed_amplitude_closes_the_end_distance(prestrain):
     """The buckled seed's slope amplitude solves J0(A) = 1 - prestrain (scipy's Bessel function
-    and root finder as the yardstick), so the sine seed spans exactly the clamp distance."""
+    and root finder as the yardstick), so the sine seed spans exactly the clamp distance; and
+    the Bessel integrals behind it against scipy's J0 and J1."""
     from scipy.optimize import brentq
-    from scipy.special import j0
+    from scipy.special import j0, j1
 
-    from lcetaichi.fe.shapes import mode_amplitude
+    from lcetaichi.fe.shapes import bessel_j0_j1, mode_amplitude
 
+    for v in (1e-4, 0.5, 1.3, 2.0, 2.4048):
+        assert bessel_j0_j1(v) == pytest.approx((j0(v), j1(v)), rel=1e-14, abs=1e-16)
     a = mode_amplitude(prestrain)
-    assert abs(j0(a) - (1.0 - prestrain)) < 1e-15
+    assert abs(j0(a) - (1.0 - prestrain)) < 2e-16
     assert a == pytest.approx(brentq(lambda v: j0(v) - (1.0 - prestrain), 0.0, 2.4048, xtol=1e-14),
                               rel=1e-9)

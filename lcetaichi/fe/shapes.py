@@ -15,6 +15,16 @@ import numpy as np
 from lcetaichi.fe.mesh import StripMesh
 
 
+def bessel_j0_j1(a: float) -> tuple[float, float]:
+    """J0(a) and J1(a) from Bessel's integrals over one period, (1/2 pi) int cos(a sin t) dt and
+    (1/2 pi) int sin(a sin t) sin t dt, by the trapezoid rule: on a periodic analytic integrand
+    its error falls like (a/2)^M / M!, below round-off at M = 32 for |a| < 3.  (scipy.special
+    would cost ~0.05 s of every run's start for the one root below.)"""
+    t = np.arange(32) * (2.0 * np.pi / 32)
+    s = np.sin(t)
+    return float(np.mean(np.cos(a * s))), float(np.mean(np.sin(a * s) * s))
+
+
 def mode_amplitude(prestrain: float) -> float:
     """Slope amplitude A with J0(A) = 1 - prestrain (first zero of J0 is at 2.405).
 
@@ -26,11 +36,11 @@ def mode_amplitude(prestrain: float) -> float:
         return 0.0
     if prestrain >= 1.0:
         raise ValueError(f"prestrain must be below 1, got {prestrain}")
-    from scipy.special import j0, j1
     target = 1.0 - prestrain
     a = min(2.0 * np.sqrt(prestrain), 2.4048)
     for _ in range(50):
-        step = (j0(a) - target) / j1(a)
+        j0, j1 = bessel_j0_j1(a)
+        step = (j0 - target) / j1
         a = min(a + step, 2.4048)
         if abs(step) <= 1e-15 * a:
             break

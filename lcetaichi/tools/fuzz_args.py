@@ -245,7 +245,7 @@ def check_case(case: Case, folder: Path, limit: float = 20.0, parser=None) -> st
     old_run, sweep_cli.run_sweep = sweep_cli.run_sweep, _tripwire
     old_build = cli.build_parser
     if parser is not None:
-        cli.build_parser = lambda: parser
+        cli.build_parser = lambda only_run=False: parser
     signal.setitimer(signal.ITIMER_REAL, limit)
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
