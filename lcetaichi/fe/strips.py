@@ -8,7 +8,8 @@ import numpy as np
 
 from lcetaichi.fe.report import ENERGY_KEYS, REPORT_KEYS
 
-# The node fields Engine.read_nodes / write_nodes move to and from numpy, and their widths.
+# The node fields Engine.read_nodes / write_nodes move to and from numpy (through its one
+# evaluate kernel), and their widths.
 NODE_POSITION, NODE_VELOCITY, NODE_FORCE, NODE_CIS, NODE_INV_MASS = range(5)
 NODE_WIDTH = (2, 2, 2, 1, 1)
 
@@ -21,7 +22,7 @@ class StripAccess:
 
     # ---- reading and writing this strip's slice of a node field -----------------------
     def _read(self, which: int) -> np.ndarray:
-        """Node field `which` (engine.NODE_*) of this strip, (N, 2) or (N,), a fresh array."""
+        """Node field `which` (NODE_*) of this strip, (N, 2) or (N,), a fresh array."""
         a = np.empty((self.node_count, NODE_WIDTH[which]))
         self.pool.read_nodes(self.strip_index, which, a)
         return a if NODE_WIDTH[which] > 1 else a.reshape(-1)
