@@ -223,3 +223,29 @@ def test_chunk_report_flags_non_finite_state():
     eng.set_positions(x)
     eng.advance(2, 1e-9)
     assert eng.chunk_report()["status"] != 0
+
+
+def test_node_fields_round_trip_through_the_one_transfer_kernel_strip_by_strip():
+    """Each node field written to strip 1 of a batch reads back exactly and leaves strip 0 as it
+    was; the energies' report leaves the status flags it read in place."""
+    mesh = build_strip_mesh(60e-6, 30e-6, 2)
+    eng = Engine(mesh, MAT, strips=2)
+    one = eng.strip(1)
+    before = [eng.positions(), eng.velocities(), eng.cis(), eng.nodal_forces()]
+    rng = np.random.default_rng(0)
+    N = mesh.node_count
+    x, v, f = (rng.standard_normal((N, 2)) * 1e-5 for _ in range(3))
+    cis = rng.uniform(0.0, 0.5, N)
+    one.set_state(x, v, cis, f, dissipated=0.0)
+    assert np.array_equal(one.positions(), x) and np.array_equal(one.velocities(), v)
+    assert np.array_equal(one.cis(), cis) and np.array_equal(one.nodal_forces(), f)
+    for a, b in zip(before, [eng.positions(), eng.velocities(), eng.cis(), eng.nodal_forces()]):
+        assert np.array_equal(a, b)
+    # set_positions with no velocities: one launch places x, zeroes v and computes the forces
+    one.set_cis(0.0)
+    one.set_positions(mesh.node_X)
+    assert np.array_equal(one.velocities(), np.zeros((N, 2)))
+    assert np.max(np.abs(one.nodal_forces())) < 1e-9 * force_scale(eng)  # the reference state
+    eng.raise_status(4)
+    eng.energies()
+    assert eng.take_status() == 4
