@@ -161,7 +161,7 @@ class Engine(StripAccess):
 
     def _load(self, elem_nodes: np.ndarray, pairs: np.ndarray, gather) -> None:
         """Fill the model fields (S copies of the strip, at rest) in one launch: a field's
-        from_numpy is a kernel of its own (~0.1 s each of Taichi compile and load a process).
+        from_numpy is a kernel of its own, compiled and loaded in every process.
         Fresh fields are zero: velocities, forces, cis, status and energies start so."""
         mesh, S = self.mesh, self.strips
         X = np.tile(mesh.node_X.astype(np.float64), (S, 1))
@@ -214,16 +214,18 @@ class Engine(StripAccess):
         N = self.node_count
         for i in range(N):
             k = b * N + i
-            if which == NODE_POSITION:
-                self.node_x[k] = ti.Vector([ti.cast(io[2 * i], self.real), ti.cast(io[2 * i + 1], self.real)])
-            elif which == NODE_VELOCITY:
-                self.node_v[k] = ti.Vector([ti.cast(io[2 * i], self.real), ti.cast(io[2 * i + 1], self.real)])
-            elif which == NODE_FORCE:
-                self.node_f[k] = ti.Vector([ti.cast(io[2 * i], self.real), ti.cast(io[2 * i + 1], self.real)])
-            elif which == NODE_CIS:
+            if which == NODE_CIS:
                 self.node_cis[k] = ti.cast(io[i], self.real)
             elif which == NODE_INV_MASS:
                 self.node_inv_mass[k] = ti.cast(io[i], self.real)
+            else:  # a vector field: two entries a node
+                v = ti.Vector([ti.cast(io[2 * i], self.real), ti.cast(io[2 * i + 1], self.real)])
+                if which == NODE_POSITION:
+                    self.node_x[k] = v
+                elif which == NODE_VELOCITY:
+                    self.node_v[k] = v
+                else:
+                    self.node_f[k] = v
 
     @ti.func
     def get_nodes(self, b, which, io: ti.template()):
@@ -231,19 +233,18 @@ class Engine(StripAccess):
         N = self.node_count
         for i in range(N):
             k = b * N + i
-            if which == NODE_POSITION:
-                io[2 * i] = ti.cast(self.node_x[k][0], ti.f64)
-                io[2 * i + 1] = ti.cast(self.node_x[k][1], ti.f64)
-            elif which == NODE_VELOCITY:
-                io[2 * i] = ti.cast(self.node_v[k][0], ti.f64)
-                io[2 * i + 1] = ti.cast(self.node_v[k][1], ti.f64)
-            elif which == NODE_FORCE:
-                io[2 * i] = ti.cast(self.node_f[k][0], ti.f64)
-                io[2 * i + 1] = ti.cast(self.node_f[k][1], ti.f64)
-            elif which == NODE_CIS:
+            if which == NODE_CIS:
                 io[i] = ti.cast(self.node_cis[k], ti.f64)
             elif which == NODE_INV_MASS:
                 io[i] = ti.cast(self.node_inv_mass[k], ti.f64)
+            else:
+                v = self.node_f[k]
+                if which == NODE_POSITION:
+                    v = self.node_x[k]
+                elif which == NODE_VELOCITY:
+                    v = self.node_v[k]
+                io[2 * i] = ti.cast(v[0], ti.f64)
+                io[2 * i + 1] = ti.cast(v[1], ti.f64)
 
     def write_nodes(self, b: int, which: int, a: np.ndarray) -> None:
         """Strip b's node field `which` (NODE_*) = a, (N, NODE_WIDTH[which])."""
@@ -391,9 +392,9 @@ class Engine(StripAccess):
         energies (node_f, energy_*; & EVAL_PASS) with io[2 N:] = [elastic, nematic, status];
         then the report (& EVAL_REPORT, io[2 N + 3:]) or a take of the status flags (&
         EVAL_TAKE_FLAGS); io = node field `get` (& EVAL_GET).  One kernel for all of them, and
-        one array: a kernel costs Taichi's front end (~0.8 s for one that inlines the element
-        loop) and ~0.1 s of loading a process, a field's from_numpy / to_numpy is a kernel of
-        its own, and each array argument adds ~20 us to the ~70 us of a launch."""
+        one array: every kernel costs its front end and its loading in each process (0.5 s and
+        0.15 s for this one; benchmarks/kernel_costs.py), a field's from_numpy / to_numpy is a
+        kernel of its own, and each array argument adds to the Python cost of a launch."""
         N = self.node_count
         put = (mode >> EVAL_PUT_SHIFT) & 15
         get = (mode >> EVAL_GET_SHIFT) & 15

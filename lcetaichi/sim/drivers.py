@@ -158,7 +158,7 @@ class LightDriver(CisDriver):
     @property
     def model(self) -> LightModel:
         """The light's fields and kernels, built at first use: a dark stage on an all-trans
-        strip never needs them (~0.3 s of kernels and fields a process)."""
+        strip never needs them (nor their compilation and loading)."""
         if self._model is None:
             self._model = light_model(self.sim)
             self._model.set_illumination(self.illumination, 0.0)

@@ -191,32 +191,32 @@ def _stage(sim, eq: Equilibrium, path: PathState, recorder, k: int, reports: lis
             if dt > MIN_STEP_S:
                 path.dt = 0.25 * dt
                 continue
-            if not _at_fold(sim, path) and (path.unstable is not None or path.jumped):
-                # within MIN_STEP_S the branch turns unstable although the tracked lowest mode
-                # is far from zero (another mode has crossed: a bifurcation, e.g. the loss of
-                # the mirror symmetry; the snap starts along that mode), or Newton lands on an
-                # equilibrium far away (the basin has shrunk to nothing: at wide apertures
-                # and high intensity the lowest mode's energy turns cubic within ~40 nm).
-                # Either way the branch ends here: the dynamics takes over (and hands back
-                # if the strip settles close by)
-                if path.unstable is not None:
-                    path.mode = eq.lowest_modes(path.unstable, 1)[1][:, 0]
-                path.lam_prev, path.unstable, path.jumped = np.nan, None, False
-                x = yield from _fold(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
-                continue
             if not _at_fold(sim, path):
-                # no equilibrium within MIN_STEP_S although the strip is stable (no mode near
-                # zero): Newton's failure is no proof of a fold, so the dynamics decides - the
-                # strip snaps, or settles close by and the steps go on (a snap that went
-                # nowhere is struck off).  Screen 542 um / 96.8 mW/cm^2 at rows 3 ends so.
-                path.probes += 1
-                if path.probes > MAX_PROBES:
-                    raise RunError(
-                        f"quasi-static: no equilibrium at t = {sim.time + dt:.6g} s although the "
-                        f"strip is still stable (lowest eigenvalue {path.lam:.4g} 1/s^2, "
-                        f"{path.lam / path.lam_ref:.3g} of the stage's first), and the dynamics "
-                        f"settled back {MAX_PROBES} times: {eq.last_reason}; try "
-                        f"dynamics.solver = \"explicit\"")
+                if path.unstable is not None or path.jumped:
+                    # within MIN_STEP_S the branch turns unstable although the tracked lowest
+                    # mode is far from zero (another mode has crossed: a bifurcation, e.g. the
+                    # loss of the mirror symmetry; the snap starts along that mode), or Newton
+                    # lands on an equilibrium far away (the basin has shrunk to nothing: at wide
+                    # apertures and high intensity the lowest mode's energy turns cubic within
+                    # ~40 nm).  Either way the branch ends here: the dynamics takes over (and
+                    # hands back if the strip settles close by)
+                    if path.unstable is not None:
+                        path.mode = eq.lowest_modes(path.unstable, 1)[1][:, 0]
+                    path.lam_prev, path.unstable, path.jumped = np.nan, None, False
+                else:
+                    # no equilibrium within MIN_STEP_S although the strip is stable (no mode
+                    # near zero): Newton's failure is no proof of a fold, so the dynamics
+                    # decides - the strip snaps, or settles close by and the steps go on (a
+                    # snap that went nowhere is struck off).  Aperture 542 um / 96.8 mW/cm^2
+                    # at rows 3 ends so.
+                    path.probes += 1
+                    if path.probes > MAX_PROBES:
+                        raise RunError(
+                            f"quasi-static: no equilibrium at t = {sim.time + dt:.6g} s although "
+                            f"the strip is still stable (lowest eigenvalue {path.lam:.4g} 1/s^2, "
+                            f"{path.lam / path.lam_ref:.3g} of the stage's first), and the "
+                            f"dynamics settled back {MAX_PROBES} times: {eq.last_reason}; try "
+                            f"dynamics.solver = \"explicit\"")
             x = yield from _fold(sim, eq, path, recorder, driver, k, t0, x, on_chunk)
             continue
         x = step
