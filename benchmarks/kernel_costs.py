@@ -71,12 +71,14 @@ def ast_shares(rows: int) -> None:
     from lcetaichi.sim.simulation import strip_model
     backend.ensure("cpu", 64)
     mesh, material = strip_model(load_scene("scenes/clamped-dark-down.toml", [f"mesh.rows={rows}"]))
-    engine = Engine(mesh, material)
     count.clear()
     t = time.perf_counter()
-    engine.compute_forces()  # compiles the element kernel
+    Engine(mesh, material)  # compiles its load kernel and the element (evaluate) kernel
+    elapsed = time.perf_counter() - t
+    count.pop("Engine.load_kernel", None)  # the load kernel calls no Taichi function
     total = sum(count.values())
-    print(f"element kernel: {total} AST nodes, compiled and launched in {time.perf_counter() - t:.2f} s")
+    print(f"element kernel: {total} AST nodes; an Engine built (both kernels compiled and "
+          f"launched) in {elapsed:.2f} s")
     print("| function | AST nodes | share |\n|---|---|---|")
     for name, n in count.most_common(12):
         print(f"| {name} | {n} | {100 * n / total:.1f} % |")

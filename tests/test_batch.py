@@ -48,7 +48,7 @@ def test_batched_engine_steps_each_strip_as_it_would_alone(cpu64, serial):
         one.compute_forces()
         singles.append(one)
     for eng in (batch, *singles):
-        eng.mass_damping[None] = 1e4
+        eng.set_mass_damping(1e4)
     batch.advance_strips(work, serial=serial)
     for b, one in enumerate(singles):
         n, dt = work[b]

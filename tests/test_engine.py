@@ -137,7 +137,7 @@ def perturbed_engine(material=MAT, damping=0.0):
     noise = rng.normal(scale=0.002 * mesh.node_spacing, size=X.shape)
     eng.set_positions(X + bend + noise)
     eng.set_prescribed(mesh.left_face)
-    eng.mass_damping[None] = damping
+    eng.set_mass_damping(damping)
     eng.compute_forces()
     return eng
 
@@ -188,7 +188,7 @@ def test_chunk_report_matches_the_host_side_measurements_and_rewind_restores():
     eng = perturbed_engine()
     eng.set_cis(np.linspace(0.0, 0.5, eng.node_count))
     eng.set_prescribed(eng.mesh.left_face)
-    eng.mass_damping[None] = 100.0
+    eng.set_mass_damping(100.0)
     dt = 0.5 * stable_time_step(eng)["dt_limit"]
     eng.compute_forces()
     eng.mark_good()

@@ -86,7 +86,7 @@ def test_hundred_steps_match_reference(serial):
     eng.compute_forces()
     dt = 0.5 * stable_time_step(eng)["dt_limit"]
     gamma = 0.01 / dt  # velocities decay by 1 % a step: the damping clearly acts
-    eng.mass_damping[None] = gamma
+    eng.set_mass_damping(gamma)
 
     eng.advance(100, dt, serial=serial)
     x_ref, v_ref, _ = ref.advance(x0, v0, cis, 100, dt, gamma, ref.inverse_mass(clamped))

@@ -35,6 +35,7 @@ REPORT_SLOT = {key: slot for slot, key in enumerate(REPORT_KEYS)}  # column of E
 # the velocities), run the force pass, fill the report or take the status flags, read a node
 # field into io (EVAL_GET).  The fields put and got are NODE_* codes packed above the bits.
 EVAL_PUT, EVAL_REST, EVAL_REPORT, EVAL_TAKE_FLAGS, EVAL_GET, EVAL_PASS = 1, 2, 4, 8, 16, 32
+EVAL_CONTROLS = 64  # io[:CONTROL_COUNT] -> the 0-D control fields (before any force pass)
 EVAL_PUT_SHIFT, EVAL_GET_SHIFT = 8, 12
 EVAL_OUT = 3 + len(REPORT_KEYS)  # io's tail: elastic, nematic, status, then the report
 
@@ -59,7 +60,7 @@ class Engine(StripAccess):
       node_cis   (N,) real, cis fraction n_c = 1 - n_t in [0, 1]
       elem_nodes (E, 9) i32, Q9 connectivity
       qp_shape   (9,) 9-vector real, shape functions at each quadrature point
-      qp_grad    (9,) 2x9 matrix real, reference gradients dN/dX at each point [1/m]
+      qp_grad_x, qp_grad_y (9,) 9-vector real, reference gradients dN/dX, dN/dY at each point [1/m]
       qp_weight  (9,) real, quadrature weights [m^2]
       status     (S,) i32, status word per strip (fe/report.py bits)
       report     (S, len(REPORT_KEYS)) real, the end-of-chunk report (column k: REPORT_KEYS[k])
@@ -94,8 +95,8 @@ class Engine(StripAccess):
         self.mass = mesh.node_volume * material.density * self.mass_scaling
         self._load(elem_nodes, pairs, gather)
         self.prescribed = np.zeros(0, dtype=np.int64)
+        self.damping_rate = 0.0  # gamma [1/s] of the mass-proportional damping
         self.set_material(material)
-        self.mass_damping[None] = 0.0
 
     def _allocate_mesh_fields(self, SN: int, SE: int) -> None:
         """The node fields of every strip, the connectivity and the quadrature data."""
@@ -109,7 +110,8 @@ class Engine(StripAccess):
         self.node_cis = ti.field(real, shape=SN)
         self.elem_nodes = ti.field(ti.i32, shape=(SE, 9))
         self.qp_shape = ti.Vector.field(9, real, shape=9)
-        self.qp_grad = ti.Matrix.field(2, 9, real, shape=9)
+        self.qp_grad_x = ti.Vector.field(9, real, shape=9)
+        self.qp_grad_y = ti.Vector.field(9, real, shape=9)
         self.qp_weight = ti.field(real, shape=9)
 
     def _allocate_control_fields(self) -> None:
@@ -166,7 +168,6 @@ class Engine(StripAccess):
         mesh, S = self.mesh, self.strips
         X = np.tile(mesh.node_X.astype(np.float64), (S, 1))
         mass = np.tile(self.mass, S)
-        self.elem_area[None] = float(mesh.qp_weight.sum())
         self.load_kernel(X, mass, 1.0 / mass, elem_nodes.astype(np.int32),
                          pairs.astype(np.int32) if len(pairs) else np.zeros((1, 2), np.int32),
                          np.ascontiguousarray(mesh.qp_shape, dtype=np.float64),
@@ -196,8 +197,8 @@ class Engine(StripAccess):
             self.spacing_pairs[k, c] = pairs[k, c]
         for q, a in ti.ndrange(9, 9):
             self.qp_shape[q][a] = ti.cast(shape[q, a], self.real)
-            self.qp_grad[q][0, a] = ti.cast(grad[q, 0, a], self.real)
-            self.qp_grad[q][1, a] = ti.cast(grad[q, 1, a], self.real)
+            self.qp_grad_x[q][a] = ti.cast(grad[q, 0, a], self.real)
+            self.qp_grad_y[q][a] = ti.cast(grad[q, 1, a], self.real)
         for q in range(9):
             self.qp_weight[q] = ti.cast(weight[q], self.real)
         for i in range(slot_start.shape[0]):
@@ -264,37 +265,72 @@ class Engine(StripAccess):
         if (material.viscosity > 0.0) != self.viscous:
             raise ValueError("switching Kelvin-Voigt viscosity on or off needs a new Engine")
         self.material = material
-        self.mu[None] = material.shear_modulus
-        self.bulk[None] = material.bulk_modulus
-        self.jm[None] = material.gent_jm
-        self.coupling[None] = material.coupling
-        self.eta[None] = material.viscosity
-        self.director[None] = (np.cos(material.director_rad), np.sin(material.director_rad))
+        self._write_controls()
+
+    def set_mass_damping(self, gamma: float) -> None:
+        """The mass-proportional damping rate gamma [1/s] (f_damp = -gamma m v)."""
+        self.damping_rate = float(gamma)
+        self._write_controls()
+
+    def _write_controls(self) -> None:
+        """Every 0-D control field in one launch of the evaluate kernel: a field's first write
+        from Python compiles an accessor kernel of its own (~3 ms each, in every process)."""
+        m = self.material
+        values = np.array([m.shear_modulus, m.bulk_modulus, m.gent_jm, m.coupling, m.viscosity,
+                           np.cos(m.director_rad), np.sin(m.director_rad),
+                           float(self.mesh.qp_weight.sum()), self.damping_rate], dtype=np.float64)
+        self.evaluate_kernel(0, values, EVAL_CONTROLS)
+
+    @ti.func
+    def put_controls(self, io: ti.template()):
+        """The control fields from io, in _write_controls' order."""
+        self.mu[None] = ti.cast(io[0], self.real)
+        self.bulk[None] = ti.cast(io[1], self.real)
+        self.jm[None] = ti.cast(io[2], self.real)
+        self.coupling[None] = ti.cast(io[3], self.real)
+        self.eta[None] = ti.cast(io[4], self.real)
+        self.director[None] = ti.Vector([ti.cast(io[5], self.real), ti.cast(io[6], self.real)])
+        self.elem_area[None] = ti.cast(io[7], self.real)  # reference element area [m^2] (uniform mesh)
+        self.mass_damping[None] = ti.cast(io[8], self.real)
 
     # ---- element assembly -----------------------------------------------------------
+    # The element's vectors are 9-vectors over its nodes (x components, y components), and its
+    # products are written with them: a matrix product is a Taichi function whose unrolled
+    # body the Python front end translates anew at every use (in every process), elementwise
+    # 9-vector arithmetic is one expression (benchmarks/kernel_costs.py --ast).
     @ti.func
-    def element_gather(self, e, field: ti.template()):
-        """Positions (or velocities) of element e's nine nodes as the columns of a 2x9 matrix."""
-        X = ti.Matrix.zero(self.real, 2, 9)
-        for a in ti.static(range(9)):
-            p = field[self.elem_nodes[e, a]]
-            X[0, a] = p[0]
-            X[1, a] = p[1]
-        return X
+    def dot9(self, u, v):
+        """u . v of two 9-vectors, summed in index order (Taichi's .sum() is a function whose
+        unrolled body costs the front end three times as much)."""
+        s = u[0] * v[0]
+        for a in ti.static(range(1, 9)):
+            s += u[a] * v[a]
+        return s
 
     @ti.func
-    def deformed_area(self, X):
+    def element_gather(self, e, field: ti.template()):
+        """The x and the y components of a vector field at element e's nine nodes."""
+        xs = ti.Vector.zero(self.real, 9)
+        ys = ti.Vector.zero(self.real, 9)
+        for a in ti.static(range(9)):
+            p = field[self.elem_nodes[e, a]]
+            xs[a] = p[0]
+            ys[a] = p[1]
+        return xs, ys
+
+    @ti.func
+    def deformed_area(self, xs, ys):
         """Area of the deformed element = int J dA (exact: J is bicubic, 3x3 Gauss is exact to
         degree 5), from its boundary: each edge is a quadratic curve and Simpson's rule on
         x y' - y x' (a cubic) is exact, giving (1/6) sum_edges [4 s x m + 4 m x e - s x e].
         Positions are taken relative to the centre node so float32 keeps its digits."""
+        u = xs - xs[4]
+        w = ys - ys[4]
         area = 0.0
         for k in ti.static(range(4)):
             s, m, t = Q9_EDGES[k]
-            ps = ti.Vector([X[0, s] - X[0, 4], X[1, s] - X[1, 4]])
-            pm = ti.Vector([X[0, m] - X[0, 4], X[1, m] - X[1, 4]])
-            pe = ti.Vector([X[0, t] - X[0, 4], X[1, t] - X[1, 4]])
-            area += 4.0 * ps.cross(pm) + 4.0 * pm.cross(pe) - ps.cross(pe)
+            area += (4.0 * (u[s] * w[m] - w[s] * u[m]) + 4.0 * (u[m] * w[t] - w[m] * u[t])
+                     - (u[s] * w[t] - w[s] * u[t]))
         return area / 6.0
 
     @ti.func
@@ -306,39 +342,44 @@ class Engine(StripAccess):
         with a plain read-add-write (serialised loops: a float64 atomic add is a compare-and-swap
         loop on a CPU), 2 writes element-local forces to elem_f for the gather step."""
         b = e // self.elem_count  # the strip
-        X = self.element_gather(e, self.node_x)
+        xs, ys = self.element_gather(e, self.node_x)
         cis = ti.Vector.zero(self.real, 9)
         for a in ti.static(range(9)):
             cis[a] = self.node_cis[self.elem_nodes[e, a]]
         area = self.elem_area[None]
-        Jbar = self.deformed_area(X) / area
+        Jbar = self.deformed_area(xs, ys) / area
         w_el, p_bulk = bulk_energy_pressure(Jbar, area, self.bulk[None], self.status, b)
-        f_local = ti.Matrix.zero(self.real, 2, 9)
+        fx = ti.Vector.zero(self.real, 9)
+        fy = ti.Vector.zero(self.real, 9)
         w_nem = 0.0
         w_visc = 0.0
-        V = ti.Matrix.zero(self.real, 2, 9)
+        vxs = ti.Vector.zero(self.real, 9)
+        vys = ti.Vector.zero(self.real, 9)
         if ti.static(self.viscous):
-            V = self.element_gather(e, self.node_v)
+            vxs, vys = self.element_gather(e, self.node_v)
         for g in range(9):
-            G = self.qp_grad[g]
-            F = X @ G.transpose()
-            c = self.qp_shape[g].dot(cis)
+            gx, gy = self.qp_grad_x[g], self.qp_grad_y[g]
+            F = ti.Matrix([[self.dot9(xs, gx), self.dot9(xs, gy)], [self.dot9(ys, gx), self.dot9(ys, gy)]])
+            c = self.dot9(self.qp_shape[g], cis)
             # read at each point, as before the law left this class: hoisted out of the loop, they
             # change the parallel step's last bits (fast math)
             mu, jm, coupling, director = self.mu[None], self.jm[None], self.coupling[None], self.director[None]
             W_gent, W_nem, P, J, Finv_T = gent_nematic(F, c, director, mu, jm, coupling, self.status, b)
             P += bulk_stress(p_bulk, J, Finv_T)
             if ti.static(self.viscous):
-                Fdot = V @ G.transpose()
+                Fdot = ti.Matrix([[self.dot9(vxs, gx), self.dot9(vxs, gy)],
+                                  [self.dot9(vys, gx), self.dot9(vys, gy)]])
                 Pv = kelvin_voigt_stress(Fdot, Finv_T, J, self.eta[None])
                 P += Pv
                 w_visc += self.qp_weight[g] * (Pv * Fdot).sum()
-            f_local -= self.qp_weight[g] * (P @ G)
-            w_el += self.qp_weight[g] * W_gent
-            w_nem += self.qp_weight[g] * W_nem
+            wg = self.qp_weight[g]
+            fx -= wg * (P[0, 0] * gx + P[0, 1] * gy)
+            fy -= wg * (P[1, 0] * gx + P[1, 1] * gy)
+            w_el += wg * W_gent
+            w_nem += wg * W_nem
         for a in ti.static(range(9)):
             n = self.elem_nodes[e, a]
-            fa = ti.Vector([f_local[0, a], f_local[1, a]])
+            fa = ti.Vector([fx[a], fy[a]])
             if ti.static(atomic == 2):  # element-local: the parallel step gathers them
                 self.elem_f[e * 9 + a] = fa
             elif ti.static(atomic):
@@ -391,7 +432,8 @@ class Engine(StripAccess):
         io into node field `put` (& EVAL_REST: velocities zeroed); the forces -dU/dx and
         energies (node_f, energy_*; & EVAL_PASS) with io[2 N:] = [elastic, nematic, status];
         then the report (& EVAL_REPORT, io[2 N + 3:]) or a take of the status flags (&
-        EVAL_TAKE_FLAGS); io = node field `get` (& EVAL_GET).  One kernel for all of them, and
+        EVAL_TAKE_FLAGS); io = node field `get` (& EVAL_GET); & EVAL_CONTROLS: the control
+        fields from io first (_write_controls).  One kernel for all of them, and
         one array: every kernel costs its front end and its loading in each process (0.5 s and
         0.15 s for this one; benchmarks/kernel_costs.py), a field's from_numpy / to_numpy is a
         kernel of its own, and each array argument adds to the Python cost of a launch."""
@@ -400,6 +442,8 @@ class Engine(StripAccess):
         get = (mode >> EVAL_GET_SHIFT) & 15
         ti.loop_config(serialize=True)
         for _ in range(1):
+            if mode & EVAL_CONTROLS:
+                self.put_controls(io)
             if mode & EVAL_PUT:
                 self.put_nodes(b, put, io)
                 if mode & EVAL_REST:
@@ -590,7 +634,7 @@ class Engine(StripAccess):
         if serial:
             self.advance_serial()
         else:
-            gamma = float(self.mass_damping[None])
+            gamma = self.damping_rate
             for b, (n, dt) in work.items():  # once per advance, not per node and step
                 self.strip_decay[b] = math.exp(-gamma * float(dt))
             for step in range(most):

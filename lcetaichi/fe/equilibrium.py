@@ -150,6 +150,7 @@ class Equilibrium:
         self.rigid = boundary == "free"
         self.ldl = LDL()  # every matrix factorised here has the tangent's pattern
         self._diag = None  # the CSR slots of that pattern's diagonal
+        self._shift_k = 0  # the last positive shift's exponent (_shifted)
         self.evaluations = 0
         self.last_reason: str | None = None  # why the caller's last attempt failed (its note)
 
@@ -200,11 +201,14 @@ class Equilibrium:
         """The k eigenpairs nearest zero (lambda [1/s^2], phi over the free dofs) of K phi =
         lambda M phi, by shift-invert about 0 on the factorisation: the lowest ones when the
         tangent is positive definite (the only states the path accepts).  phi is M-normalised."""
-        if k == 1 and (v0 is not None or factor.project is not None) and not factor.negative:
+        if k == 1 and not factor.negative:
             start = v0 if v0 is not None else np.linspace(1.0, 2.0, factor.matrix.shape[0])
             found = self._inverse_iteration(factor, start if factor.project is None
                                             else factor.project(start))
-            if found is not None:
+            # from a guess, not the last mode: the pair found is the lowest if nothing lies
+            # below it (Sylvester: K - 0.999 lambda M has no negative pivot)
+            if found is not None and (v0 is not None or factor.project is not None
+                                      or self._none_below(factor, 0.999 * found[0][0])):
                 return found[0] - factor.shift, found[1]
         from scipy.sparse.linalg import LinearOperator, eigsh  # rarely needed; ~0.1 s to import
         n = factor.matrix.shape[0]
@@ -217,6 +221,14 @@ class Equilibrium:
                            tol=1e-8)
         order = np.argsort(vals)
         return vals[order] - factor.shift, vecs[:, order]
+
+    def _none_below(self, factor: Factor, lam: float) -> bool:
+        """Whether K phi = lambda' M phi has no eigenvalue below lam (K the factor's matrix)."""
+        K = self.shifted(factor.matrix, -lam * self.mass)
+        try:
+            return self.ldl.factorise(K).negative == 0
+        except SingularTangent:
+            return False
 
     def _inverse_iteration(self, factor: Factor, v0: np.ndarray, tol: float = 1e-9, max_iter: int = 40):
         """The eigenpair nearest 0 (the lowest, for a positive definite tangent) from a nearby
@@ -313,20 +325,41 @@ class Equilibrium:
         return self._diag
 
     def _shifted(self, factor: Factor) -> Factor:
-        """K + sigma M factorised, sigma doubled from 1e-7 of the largest diagonal K/M until it
-        is positive definite."""
+        """K + sigma M factorised for the least sigma = 1e-7 2^k of the largest diagonal K/M
+        (k < 40) that makes it positive definite.  Definiteness only grows with sigma, so k is
+        bracketed by strides 1, 2, 4, ... from the last call's k and bisected: the sigma of
+        doubling from k = 0, in a few factorisations instead of k + 1."""
         d = float(np.max(factor.matrix.diagonal() / self.mass))
-        sigma = 1e-7 * d
-        for _ in range(40):
-            K = self.shifted(factor.matrix, sigma * self.mass)
-            try:
-                shifted = Factor(K, self.ldl.factorise(K), factor.shift + sigma, factor.project)
-                if not shifted.negative:
-                    return shifted
-            except SingularTangent:
-                pass
-            sigma *= 2.0
-        raise SingularTangent("no positive shift of the tangent found")
+        tried: dict[int, Factor | None] = {}
+
+        def at(k: int) -> Factor | None:
+            if k not in tried:
+                sigma = 1e-7 * d * 2.0 ** k
+                K = self.shifted(factor.matrix, sigma * self.mass)
+                try:
+                    shifted = Factor(K, self.ldl.factorise(K), factor.shift + sigma, factor.project)
+                    tried[k] = None if shifted.negative else shifted
+                except SingularTangent:
+                    tried[k] = None
+            return tried[k]
+
+        # the least definite k lies in (lo, hi]: lo not definite (or -1), hi definite (or 40)
+        k, stride = self._shift_k, 1
+        if at(k) is not None:
+            lo, hi = k - 1, k
+            while lo >= 0 and at(lo) is not None:
+                lo, hi, stride = max(lo - 2 * stride, -1), lo, 2 * stride
+        else:
+            lo, hi = k, k + 1
+            while hi < 40 and at(hi) is None:
+                lo, hi, stride = hi, min(hi + 2 * stride, 40), 2 * stride
+        if hi == 40:
+            raise SingularTangent("no positive shift of the tangent found")
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (lo, mid) if at(mid) is not None else (mid, hi)
+        self._shift_k = hi
+        return tried[hi]
 
     def _line_search(self, x, du, f, energy, admissible=None):
         """Backtrack along du until the energy decreases (Armijo) or, near round-off, the

@@ -166,6 +166,14 @@ class StripView(StripAccess):
         self.node_count, self.elem_count = pool.node_count, pool.elem_count
         self.node_base = b * pool.node_count
         self.mesh, self.material, self.mass = pool.mesh, pool.material, pool.mass
-        self.mass_scaling, self.mass_damping = pool.mass_scaling, pool.mass_damping
+        self.mass_scaling = pool.mass_scaling
         self.real = pool.real
         self.prescribed = np.zeros(0, dtype=np.int64)
+
+    @property
+    def damping_rate(self) -> float:
+        return self.pool.damping_rate
+
+    def set_mass_damping(self, gamma: float) -> None:
+        """The batch's one damping rate (every strip of a batch shares it)."""
+        self.pool.set_mass_damping(gamma)

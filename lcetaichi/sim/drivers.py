@@ -16,9 +16,13 @@ import math
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
 from lcetaichi.fe.mesh import held_nodes
 from lcetaichi.light import masks
-from lcetaichi.light.model import FAR, LightModel
+
+if TYPE_CHECKING:
+    from lcetaichi.light.model import LightModel
 
 # A cis field set by hand (a prescribed stage's, the held field of stages.relax_mechanics) is
 # switched on over this many radians of the first mode: a sudden jump is an impulsive
@@ -115,6 +119,7 @@ def light_model(sim) -> LightModel:
     """The simulation's LightModel, built on first use and kept on the Simulation."""
     model = getattr(sim, "light_model", None)
     if model is None:
+        from lcetaichi.light.model import LightModel  # its kernels: not imported for a dark run
         edge = 0.5 * sim.mesh.elem_size[0] if sim.scene.light.mask_edge == "node" else 0.0
         model = LightModel(sim.mesh, sim.scene.light.column_width, edge_width=edge)
         sim.light_model = model
@@ -162,6 +167,7 @@ class LightDriver(CisDriver):
         if self._model is None:
             self._model = light_model(self.sim)
             self._model.set_illumination(self.illumination, 0.0)
+            from lcetaichi.light.model import FAR
             self._model.residual[None] = FAR  # not steady before the first update
         return self._model
 

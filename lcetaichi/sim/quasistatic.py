@@ -485,7 +485,7 @@ def _implicit_snap(sim, eq, path, recorder, driver, k, t0, on_chunk, watch):
     """The snap by generalized-alpha steps of dynamics.snap_step_rad radians of the first mode
     (halved where Newton fails), the light updated at each step's start."""
     eng = sim.engine
-    gamma = float(eng.pool.mass_damping[None])
+    gamma = eng.pool.damping_rate
     alpha = GeneralizedAlpha(eq, gamma)
     dt_full = sim.scene.dynamics.snap_step_rad / sim.omega1
     dt = dt_full

@@ -74,7 +74,7 @@ class Simulation:
         self.engine = engine
         self.omega1 = first_bending_frequency(st.length, st.thickness, self.material,
                                               scene.dynamics.mass_scaling)
-        self.engine.mass_damping[None] = 2.0 * scene.dynamics.mass_damping_ratio * self.omega1
+        self.engine.set_mass_damping(2.0 * scene.dynamics.mass_damping_ratio * self.omega1)
         # the quasi-static solver runs the physical clock (R = omega_1 tau): no scaling at all
         self.quasistatic = scene.dynamics.solver == "quasistatic"
         self.mech_per_second = (1.0 if self.quasistatic else

@@ -337,7 +337,7 @@ def _engine(engine_cls, mesh, mat, x0, clamped, gamma):
     eng.set_cis(CIS)
     eng.set_positions(x0)
     eng.set_prescribed(clamped)
-    eng.mass_damping[None] = gamma
+    eng.set_mass_damping(gamma)
     eng.compute_forces()
     return eng
 
