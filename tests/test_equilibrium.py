@@ -100,6 +100,37 @@ def test_inertia_and_lowest_mode_against_dense_eigenvalues(sim, eq):
     assert eq.factor(eq.solve(x, cis)[0].x, cis).negative == 0  # the buckled one is stable
 
 
+def test_the_first_mode_from_a_guess_is_checked_to_be_the_lowest(sim, eq):
+    """Inverse iteration from a start without the lowest mode settles on the next one; Sylvester's
+    count (no negative pivot of K - 0.999 lambda M) accepts only the lowest."""
+    x = eq.solve(sim.engine.positions(), np.zeros(sim.engine.node_count))[0].x
+    factor = eq.factor(x, np.zeros(sim.engine.node_count))
+    vals, vecs = scipy.linalg.eigh(factor.matrix.toarray(), np.diag(eq.mass))
+    start = vecs[:, 1] + 0.1 * vecs[:, 2]  # M-orthogonal to mode 1
+    found = eq._inverse_iteration(factor, start)
+    assert found is not None and found[0][0] == pytest.approx(vals[1], rel=1e-7)
+    assert not eq._none_below(factor, 0.999 * found[0][0])
+    assert eq._none_below(factor, 0.999 * vals[0])
+
+
+def test_the_positive_shift_is_the_least_on_its_grid_wherever_the_search_starts(sim, eq):
+    """K + sigma M for the least sigma = 1e-7 2^k max(K/M) that is positive definite, whether the
+    bracketing starts below, at or above it (the same sigma as doubling from k = 0)."""
+    X = sim.mesh.node_X
+    flat = np.stack([X[:, 0] * (1 - 0.2), X[:, 1]], axis=1)
+    factor = eq.factor(flat, np.zeros(sim.engine.node_count))
+    K = factor.matrix.toarray()
+    d = np.max(np.diag(K) / eq.mass)
+    lowest = scipy.linalg.eigh(K, np.diag(eq.mass), eigvals_only=True)[0]
+    least = next(k for k in range(40) if lowest + 1e-7 * d * 2.0 ** k > 0)
+    assert least > 2  # the compressed flat strip needs a real shift
+    for start in (0, least, least + 7, 39):
+        eq._shift_k = start
+        shifted = eq._shifted(factor)
+        assert shifted.negative == 0 and eq._shift_k == least
+        assert shifted.shift == pytest.approx(1e-7 * d * 2.0 ** least, rel=1e-12)
+
+
 def test_a_free_strip_keeps_its_deformation_modes_and_loses_its_rigid_ones():
     sim = Simulation(small_scene(boundary="free", prestrain=0.0))
     eq = Equilibrium(sim.engine, "free", sim.stress_scale)
