@@ -1,6 +1,6 @@
 """Points per hour of a sweep row, three ways, side by side in one run:
 
-    python3 benchmarks/batch_throughput.py [--preset draft] [--widths 100:700:7] [--intensity 52.9]
+    python3 benchmarks/batch_throughput.py [--preset explicit-draft] [--widths 100:700:7] [--intensity 52.9]
                                            [--repeats 2] [--out runs/batch]
 
   process per point  one `lcetaichi run` process per point (start, Taichi init, compile, run);
@@ -70,7 +70,7 @@ def outcome(summary: dict) -> tuple:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--preset", default="draft")
+    ap.add_argument("--preset", default="explicit-draft")
     ap.add_argument("--widths", default="100:700:7", help="A:B:N aperture widths [um]")
     ap.add_argument("--intensity", type=float, default=52.9, help="mW/cm^2")
     ap.add_argument("--repeats", type=int, default=2)

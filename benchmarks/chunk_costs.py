@@ -1,6 +1,6 @@
 """What each call of the runner's chunk costs (issue 7): the launches and reads around the steps.
 
-    python3 benchmarks/chunk_costs.py [--preset draft] [--repeats 200]
+    python3 benchmarks/chunk_costs.py [--preset explicit-draft] [--repeats 200]
 
 Builds the headline scene (aperture 300 um, 45 mW/cm^2) at the preset, lays its buckled state,
 and times, each `--repeats` times after one warm-up call: one step (`advance(1)`), the forces,
@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--preset", default="draft")
+    ap.add_argument("--preset", default="explicit-draft")
     ap.add_argument("--repeats", type=int, default=200)
     args = ap.parse_args(argv)
 

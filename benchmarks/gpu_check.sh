@@ -5,7 +5,7 @@
 #
 # 1. `lcetaichi bench --arch gpu` (the parallel path: one launch a step, gather assembly) at
 #    rows 4, 8, 16 in float64 and float32;
-# 2. one row of the aperture diagram (8 widths at 52.9 mW/cm^2, draft preset) on the GPU as
+# 2. one row of the aperture diagram (8 widths at 52.9 mW/cm^2, explicit-draft preset) on the GPU as
 #    one batch of 8 strips, and 2 of its points one at a time, for points per hour;
 # 3. the same 2 points on the CPU, as the baseline measured on the same machine.
 # A step that fails does not stop the others.  The runs go to $WORK (default /tmp/gpu_check);
@@ -40,11 +40,11 @@ timed() {  # name, command...: wall seconds into OUT/times.txt
   echo "$name rc=$rc wall_s=$((SECONDS - t0))" | tee -a "$OUT/times.txt"
 }
 timed bench-gpu $PY -m lcetaichi bench --arch gpu --rows 4,8,16 --float 64,32 --repeats 3 --out "$WORK/bench-gpu"
-timed sweep-gpu-batch8 $PY -m lcetaichi sweep scenes/aperture-300um-45mW.toml --preset draft --arch gpu \
+timed sweep-gpu-batch8 $PY -m lcetaichi sweep scenes/aperture-300um-45mW.toml --preset explicit-draft --arch gpu \
   --workers 1 --batch 8 --quiet --force --out "$WORK/sweep-gpu-batch8" "${FIXED[@]}" --grid "$ROW"
-timed sweep-gpu-single2 $PY -m lcetaichi sweep scenes/aperture-300um-45mW.toml --preset draft --arch gpu \
+timed sweep-gpu-single2 $PY -m lcetaichi sweep scenes/aperture-300um-45mW.toml --preset explicit-draft --arch gpu \
   --workers 1 --quiet --force --out "$WORK/sweep-gpu-single2" "${FIXED[@]}" --grid "stages.1.width_um=100,314"
-timed sweep-cpu-single2 $PY -m lcetaichi sweep scenes/aperture-300um-45mW.toml --preset draft \
+timed sweep-cpu-single2 $PY -m lcetaichi sweep scenes/aperture-300um-45mW.toml --preset explicit-draft \
   --workers 1 --quiet --force --out "$WORK/sweep-cpu-single2" "${FIXED[@]}" --grid "stages.1.width_um=100,314"
 cp "$WORK/bench-gpu/bench.json" "$WORK/bench-gpu/bench.txt" "$OUT/" 2>/dev/null
 for name in sweep-gpu-batch8 sweep-gpu-single2 sweep-cpu-single2; do

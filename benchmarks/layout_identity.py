@@ -1,8 +1,8 @@
 """Bit-identity of runs across a change that must not change behaviour (a move, a refactor).
 
 Runs, through the CLI only (so the same script drives any layout of the package):
-  - every shipped scene at the draft preset, each stage cut to --stage-s seconds (render off);
-  - the headline scene at the full draft preset (it snaps);
+  - every shipped scene at the explicit-draft preset, each stage cut to --stage-s seconds (render off);
+  - the headline scene at the full explicit-draft preset (it snaps);
   - a batched sweep: three aperture widths as one batch (--batch 3);
   - a run killed with SIGKILL mid-way through its second stage and resumed.
 and writes OUT/manifest.json: a SHA-256 of every array of every trajectory.npz, and each
@@ -147,10 +147,10 @@ def record(out: Path, stage_s: float, only: set[str] | None = None) -> None:
     for path in SCENES:
         if wanted(path.stem):
             manifest["scenes"][path.stem] = run_with_sets(path, out / "scenes" / path.stem,
-                                                          short_sets(path, stage_s), ("--preset", "draft"))
+                                                          short_sets(path, stage_s), ("--preset", "explicit-draft"))
     if wanted("headline"):
         manifest["headline"] = run_with_sets(HEADLINE, out / "headline", ["output.render=false"],
-                                             ("--preset", "draft"))
+                                             ("--preset", "explicit-draft"))
     if wanted("batch"):
         manifest["batch"] = batched_sweep(out, stage_s)
     if wanted("resume"):

@@ -1,6 +1,6 @@
 """The quasi-static solver against the explicit one (docs/quasistatic.md has the tables).
 
-    python benchmarks/quasistatic.py equivalence OUT   # every shipped scene in both modes, draft
+    python benchmarks/quasistatic.py equivalence OUT   # every shipped scene in both modes, explicit-draft knobs
     python benchmarks/quasistatic.py rlimit OUT        # explicit R = 150, 300, 600 vs quasi-static
     python benchmarks/quasistatic.py mesh OUT          # quasi-static rows 2, 3, 4, 6
     python benchmarks/quasistatic.py mesh-offset OUT   # the same, node mask edges, 8 um offset
@@ -104,7 +104,7 @@ def part_equivalence(out: Path, explicit_from: Path | None = None) -> None:
             if mode == "explicit" and scene.stem in old:
                 row = old[scene.stem]
             else:
-                row = run(scene, out / "runs" / f"{scene.stem}-{mode}", "--preset", "draft", *args)
+                row = run(scene, out / "runs" / f"{scene.stem}-{mode}", "--preset", "explicit-draft", *args)
             row["mode"] = mode
             rows.append(row)
             save(out, "equivalence", rows)
@@ -112,7 +112,7 @@ def part_equivalence(out: Path, explicit_from: Path | None = None) -> None:
 
 def part_rlimit(out: Path, explicit_from: Path | None = None) -> None:
     rows = earlier(explicit_from, "rlimit", lambda r: isinstance(r["R"], int))
-    base = ["--preset", "draft"]
+    base = ["--preset", "explicit-draft"]
     for R in (150, 300, 600):
         if any(r["R"] == R for r in rows):
             continue
@@ -179,7 +179,7 @@ def print_tables(out: Path) -> None:
         by = {}
         for r in rows:
             by.setdefault(r["scene"], {})[r["mode"]] = r
-        print("| scene | explicit (draft) | quasi-static (draft) | snap after light-on, s (expl. / q-s) | wall s (expl. / q-s) |")
+        print("| scene | explicit (explicit-draft) | quasi-static (explicit-draft knobs) | snap after light-on, s (expl. / q-s) | wall s (expl. / q-s) |")
         print("|---|---|---|---|---|")
         for scene, modes in by.items():
             e, q = modes.get("explicit", {}), modes.get("quasistatic", {})

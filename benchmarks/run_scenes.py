@@ -75,7 +75,7 @@ def markdown(out: Path, preset: str) -> str:
     """The outcome table of docs/runs.md, read from the run folders' summaries."""
     rows = json.loads((out / f"outcomes_{preset}.json").read_text())
     lines = ["| scene | start → end | snapped | snap time after light on | energy released | "
-             "mid-span at the end of each stage from the first lit one | steps | wall |",
+             "mid-span at the end of each stage from the first lit one | steps (quasi-static: equilibria + snap steps) | wall |",
              "|---|---|---|---:|---:|---|---:|---:|"]
     for r in sorted(rows, key=lambda r: r["scene"]):
         path = out / preset / r["scene"] / "summary.json"
@@ -90,10 +90,12 @@ def markdown(out: Path, preset: str) -> str:
         after = s["snap_time_s"] - t_on if s.get("snap_time_s") is not None else None
         mids = " / ".join(f"{st['mid_deflection_um']:+.1f}" for st in s["stages"][first_lit:])
         release = s.get("energy_release_mJ_cm3")
+        work = (f"{s['newton_steps']} + {s['dynamic_steps']}" if s.get("solver") == "quasistatic"
+                else s["steps"])
         lines.append(
             f"| {r['scene']} | {s['initial_state']} → {s['final_state']} | {'yes' if s['snapped'] else 'no'} | "
             f"{'' if after is None else f'{after:.3f} s'} | {'' if release is None else f'{release:.2f} mJ/cm³'} | "
-            f"{mids} µm | {s['steps']} | {r['wall_s']:.0f} s |")
+            f"{mids} µm | {work} | {r['wall_s']:.0f} s |")
     return "\n".join(lines)
 
 

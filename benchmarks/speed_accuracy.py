@@ -65,18 +65,18 @@ VARIANTS: dict[str, tuple[str, list[str]]] = {
                            "light.time_scale=150"]),
     "fast4": ("combined", ["mesh.rows=4", "light.pass_interval_rad=0.2", "mesh.dt_factor=0.8", K10,
                            "light.time_scale=150"]),
-    "draft": ("preset", ["--preset", "draft"]),
-    # single knobs moved away from the draft preset
-    "draft+f32": ("float32", ["--preset", "draft", "mesh.float_bits=32"]),
-    "draft+zeta2": ("damping", ["--preset", "draft", "dynamics.mass_damping_ratio=2"]),
-    "draft+zeta0.5": ("damping", ["--preset", "draft", "dynamics.mass_damping_ratio=0.5"]),
-    "draft+mass100": ("mass scaling", ["--preset", "draft", "dynamics.mass_scaling=100"]),
-    "draft+col2x": ("column width", ["--preset", "draft", "light.column_width_um=30"]),
-    "draft+col0.5x": ("column width", ["--preset", "draft", "light.column_width_um=7.5"]),
-    "draft+pass0.5": ("light-pass interval", ["--preset", "draft", "light.pass_interval_rad=0.5"]),
-    "draft+pass1": ("light-pass interval", ["--preset", "draft", "light.pass_interval_rad=1.0"]),
-    "standard": ("preset", ["--preset", "standard"]),
-    "fine": ("preset", ["--preset", "fine"]),
+    "draft": ("preset", ["--preset", "explicit-draft"]),
+    # single knobs moved away from the explicit-draft preset
+    "draft+f32": ("float32", ["--preset", "explicit-draft", "mesh.float_bits=32"]),
+    "draft+zeta2": ("damping", ["--preset", "explicit-draft", "dynamics.mass_damping_ratio=2"]),
+    "draft+zeta0.5": ("damping", ["--preset", "explicit-draft", "dynamics.mass_damping_ratio=0.5"]),
+    "draft+mass100": ("mass scaling", ["--preset", "explicit-draft", "dynamics.mass_scaling=100"]),
+    "draft+col2x": ("column width", ["--preset", "explicit-draft", "light.column_width_um=30"]),
+    "draft+col0.5x": ("column width", ["--preset", "explicit-draft", "light.column_width_um=7.5"]),
+    "draft+pass0.5": ("light-pass interval", ["--preset", "explicit-draft", "light.pass_interval_rad=0.5"]),
+    "draft+pass1": ("light-pass interval", ["--preset", "explicit-draft", "light.pass_interval_rad=1.0"]),
+    "standard": ("preset", ["--preset", "explicit-standard"]),
+    "fine": ("preset", ["--preset", "explicit-fine"]),
 }
 PROBLEMS = ("snap", "dark", "free")
 

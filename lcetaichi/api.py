@@ -72,7 +72,8 @@ def run(scene_or_path, out=None, preset: str | None = None, overrides=None, arch
     out: the run folder; None gives a fresh folder under the system's temporary directory
     (``lcetaichi-<name>-XXXXXXXX``, see ``Run.folder``), so calling `run` again, or in a loop,
     never refuses or overwrites an earlier run.  Give ``out`` to keep the results.
-    preset: "draft", "standard" or "fine", applied before the overrides (as ``--preset``).
+    preset: a preset name ("draft", "standard", "fine": quasi-static; "explicit-draft", ...;
+        `lcetaichi.scene.presets.PRESETS`), applied before the overrides (as ``--preset``).
     overrides: ``{"strip.prestrain": 0.1, "stages.1.duration": 2.0}`` or the ``--set`` strings
     ``["strip.prestrain=0.1"]``.
     arch: "cpu" or "gpu"; force: overwrite a folder holding another run; quiet: no result line.

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Sequence
 
 from lcetaichi import __version__
-from lcetaichi.args import OneLineParser, one_line
+from lcetaichi.args import PRESET_HELP, OneLineParser, one_line
 from lcetaichi.errors import LceError
 
 # Modules that add subcommands: each exposes ``register(subparsers)``, which adds its parser and
@@ -100,7 +100,7 @@ def _register_run(subparsers: argparse._SubParsersAction) -> None:
                               description="Simulate one scene file and write its outputs.")
     p.add_argument("scene", help="scene file (TOML)")
     p.add_argument("--out", metavar="DIR", help="output folder (default: runs/<scene name>)")
-    p.add_argument("--preset", metavar="NAME", help="speed/accuracy preset: draft, standard or fine")
+    p.add_argument("--preset", metavar="NAME", help=PRESET_HELP)
     p.add_argument("--arch", choices=("cpu", "gpu"), default="cpu", help="Taichi backend (default: cpu)")
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                    help="override a scene value, e.g. strip.prestrain=0.1 or stages.0.duration=2.0 "

@@ -78,7 +78,7 @@ def test_run_then_load_run_round_trips(tiny_run):
     assert back.summary == run.summary == json.loads((folder / "summary.json").read_text())
     assert back.summary["status"] == "completed"
     scene = back.summary["scene"]
-    assert scene["mesh"]["rows"] == 1 and scene["light"]["time_scale"] == 150  # list sets after draft
+    assert scene["mesh"]["rows"] == 1 and scene["dynamics"]["solver"] == "quasistatic"  # list sets after draft
     with np.load(folder / "trajectory.npz") as a:
         m = back.midspan()
         assert set(m) == {"time_s", "stage", "x_um", "y_um", "deflection_um"}

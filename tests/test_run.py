@@ -78,7 +78,8 @@ def test_arch_gpu_without_a_gpu_is_a_clean_error(tmp_path):
     assert proc.returncode == 2 and "--arch cpu" in proc.stderr and "Traceback" not in proc.stderr
 
 
-@pytest.mark.parametrize("preset", ["draft", "standard", "fine"])
+@pytest.mark.parametrize("preset", ["draft", "standard", "fine", "explicit-draft", "explicit-standard",
+                                    "explicit-fine"])
 def test_each_preset_runs_a_lit_scene(tmp_path, preset):
     """Every preset's knob values load and run a short lit clamped scene to the end."""
     from lcetaichi.scene.presets import apply_preset
@@ -90,5 +91,7 @@ def test_each_preset_runs_a_lit_scene(tmp_path, preset):
     scene = scene_from_dict(raw, overrides=apply_preset(preset))
     summary = run_scene(scene, tmp_path / preset, quiet=True)
     assert summary["status"] == "completed"
-    assert np.isfinite(summary["mid_deflection_um"]) and summary["steps"] > 0
+    assert np.isfinite(summary["mid_deflection_um"])
+    # explicit time steps, or equilibria and snap steps
+    assert (summary["steps"] if scene.dynamics.solver == "explicit" else summary["newton_steps"]) > 0
     assert summary["scene"]["mesh"]["rows"] == scene.mesh.rows

@@ -164,14 +164,20 @@ def test_bad_overrides(tmp_path, override, words):
 
 
 def test_presets():
-    assert set(PRESETS) == {"draft", "standard", "fine"}
-    rows = [scene_from_dict({}, overrides=apply_preset(p)).mesh.rows for p in ("draft", "standard", "fine")]
-    assert rows == [2, 3, 4]
-    fine = scene_from_dict({}, overrides=apply_preset("fine"))
+    assert set(PRESETS) == {"draft", "standard", "fine", "explicit-draft", "explicit-standard", "explicit-fine"}
     default = scene_from_dict({})
-    # fine is the speed-accuracy table's reference: every knob at its accurate default
+    for rows, name in enumerate(("draft", "standard", "fine"), start=2):
+        scene = scene_from_dict({}, overrides=apply_preset(name))
+        # quasi-static at the full bulk modulus, the light at the physical clock
+        assert scene.mesh.rows == rows and scene.dynamics.solver == "quasistatic"
+        assert scene.dynamics.bulk_scaling == 1.0
+        assert scene.dynamics.cis_step == default.dynamics.cis_step
+        explicit = scene_from_dict({}, overrides=apply_preset("explicit-" + name))
+        assert explicit.mesh.rows == rows and explicit.dynamics.solver == "explicit"
+    fine = scene_from_dict({}, overrides=apply_preset("explicit-fine"))
+    # explicit-fine is the explicit speed-accuracy table's reference: every knob at its accurate default
     assert (fine.mesh, fine.light, fine.dynamics) == (default.mesh, default.light, default.dynamics)
-    draft = scene_from_dict({}, overrides=apply_preset("draft"))
+    draft = scene_from_dict({}, overrides=apply_preset("explicit-draft"))
     assert draft.dynamics.bulk_scaling == 0.2 and draft.light.time_scale == 150.0
     # The user's --set comes after the preset and wins.
     assert scene_from_dict({}, overrides=apply_preset("fine") + ["mesh.rows=3"]).mesh.rows == 3

@@ -106,7 +106,7 @@ def test_shipped_scene_runs(path, tiny_runs):
 
 # The cheap scenes at the draft preset give their outcome of docs/runs.md (8 s each there); a few
 # seconds of run each here, most of it Taichi compiling the kernels for the mesh.
-@pytest.mark.parametrize("name, deflection_um", [("clamped-dark-down", -315.7), ("clamped-dark-up", 315.7)])
+@pytest.mark.parametrize("name, deflection_um", [("clamped-dark-down", -315.9), ("clamped-dark-up", 315.9)])
 def test_dark_clamped_strip_keeps_its_state_at_draft(name, deflection_um, tmp_path):
     path = ROOT / "scenes" / f"{name}.toml"
     summary = run_scene(load_scene(path, apply_preset("draft") + ["output.render=false"]), tmp_path, quiet=True)

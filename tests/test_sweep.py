@@ -94,7 +94,7 @@ def test_local_workers_and_dask_cluster_give_identical_results(local_sweep, tmp_
     assert summary["completed"] == 4 and summary["failed"] == 0, summary["rows"]
     rows = summary["rows"]
     assert [r["index"] for r in rows] == [0, 1, 2, 3]
-    assert all(r["wall_s"] > 0 and r["steps"] > 0 and r["final_state"] == "down" for r in rows)
+    assert all(r["wall_s"] > 0 and r["final_state"] == "down" for r in rows)
     # the four points differ (the overrides reached the scenes)
     assert len({round(r["mid_deflection_um"], 6) for r in rows}) == 4
     for r in rows:
@@ -102,6 +102,7 @@ def test_local_workers_and_dask_cluster_give_identical_results(local_sweep, tmp_
         assert s["scene"]["strip"]["prestrain"] == r["strip.prestrain"]
         assert s["scene"]["stages"][1]["cis_fraction"] == r["stages.1.cis_fraction"]
         assert s["scene"]["output"]["render"] is False and s["scene"]["mesh"]["rows"] == 1
+        assert s["steps"] + s.get("newton_steps", 0) + s.get("dynamic_steps", 0) > 0  # it ran
     try:
         with LocalCluster(processes=False, n_workers=1, threads_per_worker=1,
                           dashboard_address=None) as cluster:
@@ -231,7 +232,7 @@ def test_shipped_definitions_and_the_analytic_overlay(tmp_path, name, mask, init
     from lcetaichi.analytic.fe_overlay import read_fe_sweep
 
     defn = load_definition(ROOT / "scenes" / f"{name}.toml")
-    assert defn.preset == "draft" and defn.size == {"sweep-aperture": 56, "sweep-screen": 30}[name]
+    assert defn.preset == "explicit-draft" and defn.size == {"sweep-aperture": 56, "sweep-screen": 30}[name]
     assert defn.base_error is None
     assert defn.keys == ["stages.1.intensity_mW_cm2", "stages.1.width_um"]
     assert defn.base_scene["stages"][1]["mask"] == mask and defn.base_scene["strip"]["initial"] == initial

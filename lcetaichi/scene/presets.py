@@ -6,16 +6,26 @@ from lcetaichi.scene.model import SceneError
 from lcetaichi.scene.text import fmt, join_or, suggest
 
 
-# Chosen from the speed-accuracy table (docs/performance.md, benchmarks/speed_accuracy.py): the
-# headline scene keeps its outcome at each, draft in ~30 s and standard in under 2 min on 2 cores;
-# fine is the table's reference (every knob at its accurate default, rows 4).
+# Chosen from the speed-accuracy table with both solvers (docs/performance.md, "Presets";
+# benchmarks/speed_accuracy.py).  draft / standard / fine are quasi-static (equilibrium between
+# snaps, real-time dynamics through a snap, the light at the physical clock: no time scaling,
+# full bulk modulus) at the solver's defaults, rows 2 / 3 / 4: the headline scene in seconds on
+# 2 cores.  (A finer cis_step buys 0.02 % of fold time; the mesh moves it by several per cent.)
+# The explicit-* presets are the explicit solver's earlier presets, kept as its reference for
+# dynamics and for the tables made with them (docs/runs.md, the shipped sweeps).
+_QUASISTATIC = ["dynamics.solver=quasistatic", "dynamics.bulk_scaling=1"]
 _FAST = ["light.pass_interval_rad=0.2", "mesh.dt_factor=0.8", "dynamics.bulk_scaling=0.2",
          "light.time_scale=150"]
+_EXPLICIT = ["dynamics.solver=explicit"]
 PRESETS: dict[str, list[str]] = {
-    "draft": ["mesh.rows=2"] + _FAST,
-    "standard": ["mesh.rows=3"] + _FAST,
-    "fine": ["mesh.rows=4", "light.pass_interval_rad=0.05", "mesh.dt_factor=0.5",
-             "dynamics.bulk_scaling=1", "light.time_scale=300"],
+    "draft": ["mesh.rows=2"] + _QUASISTATIC,
+    "standard": ["mesh.rows=3"] + _QUASISTATIC,
+    "fine": ["mesh.rows=4"] + _QUASISTATIC,
+    "explicit-draft": ["mesh.rows=2"] + _EXPLICIT + _FAST,
+    "explicit-standard": ["mesh.rows=3"] + _EXPLICIT + _FAST,
+    "explicit-fine": ["mesh.rows=4"] + _EXPLICIT + [
+        "light.pass_interval_rad=0.05", "mesh.dt_factor=0.5", "dynamics.bulk_scaling=1",
+        "light.time_scale=300"],
 }
 
 

@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from lcetaichi.args import ArgumentError, parse_number
+from lcetaichi.args import PRESET_HELP, ArgumentError, parse_number
 from lcetaichi.sim.sweep.definition import load_definition
 from lcetaichi.sim.sweep.grid import SweepError
 from lcetaichi.sim.sweep.plot import plot_sweep
@@ -107,7 +107,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--grid", metavar="KEY=A:B:N|KEY=v1,v2,...", action="append", default=[],
                    help="a grid axis (repeatable; replaces the definition file's axis of that key); "
                         "checked on the scene before any point runs")
-    p.add_argument("--preset", metavar="NAME", help="speed/accuracy preset: draft, standard or fine")
+    p.add_argument("--preset", metavar="NAME", help=PRESET_HELP)
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                    help="a fixed override for every point (after the preset)")
     p.add_argument("--workers", metavar="N", help="local worker processes, >= 1 (default: cores)")

@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any, Callable, Hashable, Sequence
 
 from lcetaichi import __version__
-from lcetaichi.args import ArgumentError, parse_number, parse_range
+from lcetaichi.args import PRESET_HELP, ArgumentError, parse_number, parse_range
 from lcetaichi.scene.overrides import toml_value
 from lcetaichi.sim.sweep.definition import (Point, SweepDefinition, base_overrides,
                                             load_definition, value_text)
@@ -464,7 +464,7 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--tol", metavar="X",
                    help=f"bisect until a bracket is at most X wide, in KEY's units, > 0 (default: "
                         f"{DEFAULT_TOL_FRACTION * 100:g}%% of B - A; an integer key stops at 1)")
-    p.add_argument("--preset", metavar="NAME", help="speed/accuracy preset: draft, standard or fine")
+    p.add_argument("--preset", metavar="NAME", help=PRESET_HELP)
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                    help="a fixed override for every run (after the preset)")
     p.add_argument("--workers", metavar="N",
