@@ -405,3 +405,31 @@ def test_node_mask_edges_in_the_kernel_are_the_numpy_rule():
         expect = ill.lab_factor(x[:, 0], 0.0, edge_width=w)
         np.testing.assert_allclose(I, expect, rtol=1e-6, atol=1e-12)  # exp(-h0 / 1 km) ~ 1 - 3e-8
         assert np.any((expect > 0) & (expect < 1)) or shift == 0.0
+
+
+def test_the_host_transfers_land_in_the_fields():
+    """LightModel's one transfer kernel against Taichi's own field reads: the load, both masks,
+    the work fields both ways, a dark update, and 'not steady' on new illumination."""
+    lm = model()
+    mesh = lm.mesh
+    assert np.array_equal(lm.tri_nodes.to_numpy(), sub_triangles(mesh.elem_nodes))
+    assert np.array_equal(lm.X_ref.to_numpy(), mesh.node_X)
+    half = (0.0, 0.5 * mesh.length)
+    lm.set_lab_intervals(((1 * UM, 2 * UM), (3 * UM, 5 * UM)))
+    lm.set_material_intervals((half,))
+    assert lm.lab_iv_count[None] == 2 and lm.mat_iv_count[None] == 1
+    assert np.array_equal(lm.lab_iv.to_numpy()[:2], [[1 * UM, 2 * UM], [3 * UM, 5 * UM]])
+    assert np.array_equal(lm.mat_iv.to_numpy()[0], half)
+    assert np.array_equal(lm.node_active.to_numpy(), masks.in_intervals(mesh.node_X[:, 0], (half,)).astype(float))
+    lm.residual[None] = 0.0
+    lm.set_illumination(masks.Illumination(kind="uniform", intensity=1.0), 0.0)
+    assert lm.lab_iv_count[None] == 1 and lm.mat_iv_count[None] == 1 and np.all(lm.node_active.to_numpy() == 1.0)
+    assert lm.residual[None] == masks.FAR
+    rng = np.random.default_rng(3)
+    x, cis = mesh.node_X + rng.normal(scale=UM, size=mesh.node_X.shape), rng.random(mesh.node_count)
+    lm.put_work(x, cis)
+    assert np.array_equal(lm.x_work.to_numpy(), x) and np.array_equal(lm.read()[1], cis)
+    lm.node_intensity.from_numpy(np.full(mesh.node_count, 7.0))
+    assert np.array_equal(lm.read()[0], np.full(mesh.node_count, 7.0))
+    lm.clear_intensity()
+    assert not np.any(lm.node_intensity.to_numpy())

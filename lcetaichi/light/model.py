@@ -59,6 +59,12 @@ from lcetaichi.errors import RunError
 FAR = masks.FAR
 # Interval slots for lab and material masks (a scene's intervals list is shorter than this).
 MAX_INTERVALS = 64
+# What a launch of LightModel.transfer_kernel moves (bits of its mode); io's layout is theirs:
+# LOAD: the sub-triangles, X_ref, the mask edge width; LAB: lab intervals and their count,
+# then (MATERIAL) the material's and the node activity; DARK: node_intensity = 0; PUT_WORK:
+# x_work, node_cis_work; GET: io = node_intensity, node_cis_work.  UNSTEADY: residual = FAR.
+LIGHT_LOAD, LIGHT_LAB, LIGHT_MATERIAL, LIGHT_DARK, LIGHT_PUT_WORK, LIGHT_GET, LIGHT_UNSTEADY = (
+    1, 2, 4, 8, 16, 32, 64)
 
 
 def default_column_width(mesh) -> float:
@@ -93,19 +99,16 @@ class LightModel:
             raise ValueError(f"column width must be positive, got {self.column_width}")
         N = self.node_count
         self.tri_nodes = ti.field(ti.i32, shape=(self.tri_count, 3))
-        self.tri_nodes.from_numpy(tri)
         self.node_intensity = ti.field(real, shape=N)
         self.node_active = ti.field(real, shape=N)
         self.node_cis_work = ti.field(real, shape=N)
         self.x_work = ti.Vector.field(2, real, shape=N)
         self.X_ref = ti.Vector.field(2, real, shape=N)
-        self.X_ref.from_numpy(mesh.node_X.astype(np.float64))
         self.lab_iv = ti.Vector.field(2, real, shape=MAX_INTERVALS)
         self.lab_iv_count = ti.field(ti.i32, shape=())
         # lab masks' edges: lit fraction of a segment this wide about each node (0: sharp)
         self.edge_width = float(edge_width)
         self.lab_edge = ti.field(real, shape=())
-        self.lab_edge[None] = self.edge_width
         self.mat_iv = ti.Vector.field(2, real, shape=MAX_INTERVALS)
         self.mat_iv_count = ti.field(ti.i32, shape=())
         self.extent = ti.field(real, shape=2)
@@ -121,9 +124,12 @@ class LightModel:
         # grown (new fields, passed to the kernels as arguments) if a configuration needs more
         self._alloc_columns(int(math.ceil(3.0 * max(mesh.length, mesh.thickness) / self.column_width)) + 8)
         self._alloc_bins(4 * self.tri_count + 64)
-        self.set_lab_intervals(None)
-        self.set_material_intervals(None)
-        self.node_intensity.fill(0.0)
+        # every host transfer goes through transfer_kernel: a field's from_numpy / fill and a
+        # 0-D field's first write from Python are kernels of their own, each compiled and
+        # loaded in every process (~0.2 s together for a lit run; benchmarks/kernel_costs.py)
+        load = np.concatenate([tri.reshape(-1), mesh.node_X.reshape(-1), [self.edge_width]])
+        self.transfer_kernel(np.asarray(load, dtype=np.float64), LIGHT_LOAD)
+        self._set_masks(None, None, LIGHT_LAB | LIGHT_MATERIAL)  # fresh fields: intensity 0
         self.x0 = 0.0
         self.ncols = 0
 
@@ -149,20 +155,81 @@ class LightModel:
 
     def set_lab_intervals(self, intervals) -> None:
         """Lit lab-frame intervals [m] (None: the whole lab)."""
-        arr, n = self._intervals_array(intervals)
-        self.lab_iv.from_numpy(arr)
-        self.lab_iv_count[None] = n
+        self._set_masks(intervals, None, LIGHT_LAB)
 
     def set_material_intervals(self, intervals) -> None:
         """Reference-X intervals [m] where the material may isomerize (None: everywhere)."""
-        arr, n = self._intervals_array(intervals)
-        self.mat_iv.from_numpy(arr)
-        self.mat_iv_count[None] = n
-        self.node_active.from_numpy(masks.in_intervals(self.mesh.node_X[:, 0], intervals))
+        self._set_masks(None, intervals, LIGHT_MATERIAL)
 
     def set_illumination(self, illumination: masks.Illumination, t: float) -> None:
-        self.set_lab_intervals(illumination.lab_intervals(t))
-        self.set_material_intervals(illumination.material_intervals(t))
+        """Both masks at time t, in one launch; the light is not steady before its next update."""
+        self._set_masks(illumination.lab_intervals(t), illumination.material_intervals(t),
+                        LIGHT_LAB | LIGHT_MATERIAL | LIGHT_UNSTEADY)
+
+    def _set_masks(self, lab, material, mode: int) -> None:
+        lab_iv, n_lab = self._intervals_array(lab)
+        mat_iv, n_mat = self._intervals_array(material)
+        active = (masks.in_intervals(self.mesh.node_X[:, 0], material) if mode & LIGHT_MATERIAL
+                  else np.zeros(self.node_count))
+        self.transfer_kernel(np.concatenate([lab_iv.reshape(-1), [n_lab], mat_iv.reshape(-1), [n_mat],
+                                             np.asarray(active, dtype=np.float64)]), mode)
+
+    def clear_intensity(self) -> None:
+        """node_intensity = 0 (a dark update)."""
+        self.transfer_kernel(np.zeros(1), LIGHT_DARK)
+
+    def put_work(self, positions, cis=None) -> None:
+        """x_work (and node_cis_work) from numpy: positions (N, 2) [m], cis (N,) or a number."""
+        N = self.node_count
+        cis = np.zeros(N) if cis is None else np.broadcast_to(np.asarray(cis, dtype=np.float64), (N,))
+        self.transfer_kernel(np.concatenate([np.asarray(positions, dtype=np.float64).reshape(-1), cis]),
+                             LIGHT_PUT_WORK)
+
+    def read(self) -> tuple[np.ndarray, np.ndarray]:
+        """(node_intensity [W/m^2], node_cis_work) as numpy arrays."""
+        io = np.empty(2 * self.node_count)
+        self.transfer_kernel(io, LIGHT_GET)
+        return io[:self.node_count], io[self.node_count:]
+
+    @ti.kernel
+    def transfer_kernel(self, io: ti.types.ndarray(dtype=ti.f64, ndim=1), mode: ti.i32):
+        """Every host transfer of the light's fields, by the bits of mode (LIGHT_*; the layout
+        of io is theirs, see there)."""
+        N, T, M = ti.static(self.node_count, self.tri_count, MAX_INTERVALS)
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            if mode & LIGHT_LOAD:
+                for t in range(T):
+                    for c in range(3):
+                        self.tri_nodes[t, c] = ti.cast(io[3 * t + c], ti.i32)
+                for i in range(N):
+                    self.X_ref[i] = ti.Vector([ti.cast(io[3 * T + 2 * i], self.real),
+                                               ti.cast(io[3 * T + 2 * i + 1], self.real)])
+                self.lab_edge[None] = ti.cast(io[3 * T + 2 * N], self.real)
+            if mode & LIGHT_LAB:
+                for k in range(M):
+                    self.lab_iv[k] = ti.Vector([ti.cast(io[2 * k], self.real), ti.cast(io[2 * k + 1], self.real)])
+                self.lab_iv_count[None] = ti.cast(io[2 * M], ti.i32)
+            if mode & LIGHT_MATERIAL:
+                for k in range(M):
+                    self.mat_iv[k] = ti.Vector([ti.cast(io[2 * M + 1 + 2 * k], self.real),
+                                                ti.cast(io[2 * M + 2 + 2 * k], self.real)])
+                self.mat_iv_count[None] = ti.cast(io[4 * M + 1], ti.i32)
+                for i in range(N):
+                    self.node_active[i] = ti.cast(io[4 * M + 2 + i], self.real)
+            if mode & LIGHT_UNSTEADY:
+                self.residual[None] = FAR
+            if mode & LIGHT_DARK:
+                for i in range(N):
+                    self.node_intensity[i] = 0.0
+            if mode & LIGHT_PUT_WORK:
+                for i in range(N):
+                    self.x_work[i] = ti.Vector([ti.cast(io[2 * i], self.real), ti.cast(io[2 * i + 1], self.real)])
+                    self.node_cis_work[i] = ti.cast(io[2 * N + i], self.real)
+            if mode & LIGHT_GET:
+                for i in range(N):
+                    io[i] = ti.cast(self.node_intensity[i], ti.f64)
+                    io[N + i] = ti.cast(self.node_cis_work[i], ti.f64)
 
     # ---- binning ---------------------------------------------------------------------
     @ti.kernel
@@ -626,14 +693,12 @@ class LightModel:
     # ---- numpy conveniences (tests, tools) ---------------------------------------------
     def beer_at(self, positions, cis, intensity: float, depth: float) -> np.ndarray:
         """Node intensities [W/m^2] for numpy positions (N, 2) and cis (N,)."""
-        self.x_work.from_numpy(np.asarray(positions, dtype=np.float64))
-        self.node_cis_work.from_numpy(np.broadcast_to(np.asarray(cis, dtype=np.float64),
-                                                      (self.node_count,)).copy())
+        self.put_work(positions, cis)
         self.compute_beer(self.x_work, self.node_cis_work, intensity, depth)
-        return self.node_intensity.to_numpy()
+        return self.read()[0]
 
     def steady_at(self, positions, intensity: float, saturation: float, depth: float):
         """(node intensities [W/m^2], steady cis fractions) for numpy positions (N, 2)."""
-        self.x_work.from_numpy(np.asarray(positions, dtype=np.float64))
+        self.put_work(positions)
         self.compute_steady(self.x_work, intensity, saturation, depth)
-        return self.node_intensity.to_numpy(), self.node_cis_work.to_numpy()
+        return self.read()

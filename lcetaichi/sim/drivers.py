@@ -166,9 +166,7 @@ class LightDriver(CisDriver):
         strip never needs them (nor their compilation and loading)."""
         if self._model is None:
             self._model = light_model(self.sim)
-            self._model.set_illumination(self.illumination, 0.0)
-            from lcetaichi.light.model import FAR
-            self._model.residual[None] = FAR  # not steady before the first update
+            self._model.set_illumination(self.illumination, 0.0)  # not steady before an update
         return self._model
 
     def before_chunk(self, t_stage: float, dt_chunk: float, forces: bool = True) -> None:
@@ -187,7 +185,7 @@ class LightDriver(CisDriver):
             if self.settled:
                 return
             if not self._dark_filled:
-                model.node_intensity.fill(0.0)
+                model.clear_intensity()
                 self._dark_filled = True
         model.isomerize(eng.pool.node_cis, dt, self.tau, self.saturation, eng.node_base)
         if not ill.lit and float(model.cis_max[None]) < 1e-14:

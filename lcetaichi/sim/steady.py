@@ -50,7 +50,7 @@ def solve_steady(sim, illumination: masks.Illumination, incidence: str = "lab",
                 field, base = eng.pool.node_x, eng.node_base
             model.compute_steady(field, intensity, light.saturation_intensity, light.penetration_depth,
                                  base)
-            new = model.node_cis_work.to_numpy()
+            new = model.read()[1]
         else:
             new = np.zeros_like(old)
         cis = np.clip(new if it == 0 else old + under_relax * (new - old), 0.0, 1.0)
@@ -86,5 +86,5 @@ def solve_steady(sim, illumination: masks.Illumination, incidence: str = "lab",
         "converged": converged, "iterations": len(history), "steps": steps, "history": history,
         "profile_depth_ref": mesh.node_X[col, 1].copy(), "profile_depth_current": depth_current,
         "profile_cis": cis[col].copy(),
-        "profile_intensity": model.node_intensity.to_numpy()[col].copy(),
+        "profile_intensity": model.read()[0][col].copy(),
     }
