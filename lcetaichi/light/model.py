@@ -32,7 +32,7 @@ Two ways to get the intensity at the nodes from a configuration:
                    the local intensity, not from the nodes, and each crossing segment is
                    integrated in closed form,  ln I + I/I_s  drops by ds / d  (all-trans
                    material that may not isomerize: Beer's law; a segment that straddles the
-                   material-mask edge uses its mean activity g, see `_segment`).  Along a ray
+                   material-mask edge uses its mean activity g, see `rays.steady_segment`).  Along a ray
                    through material of one kind the result depends only on the total path
                    length below the node, so no sorting is needed; a ray through both kinds is
                    marched in height order.  The quasi-static steady solver
@@ -54,6 +54,7 @@ import taichi as ti
 from lcetaichi import backend
 from lcetaichi.fe.mesh import sub_triangles
 from lcetaichi.light import masks
+from lcetaichi.light.rays import ray_hits, segment_below, steady_segment
 from lcetaichi.errors import RunError
 
 FAR = masks.FAR
@@ -351,56 +352,6 @@ class LightModel:
         return ti.min(f, 1.0)
 
     @ti.func
-    def ray_hits(self, pa, pb, pc, xr, right: ti.template()):
-        """Where the vertical line x = xr crosses triangle (pa, pb, pc).
-
-        Returns (count, y, W): count 0 or 2 crossings (half-open rule on each edge: [lo, hi)
-        for right = 1, the right-hand limit; (lo, hi] for right = 0), their heights y (2-vector)
-        and the linear interpolation weights W (2 x 3) of the triangle's vertices at them."""
-        P = [pa, pb, pc]
-        count = 0
-        y = ti.Vector.zero(self.real, 2)
-        W = ti.Matrix.zero(self.real, 2, 3)
-        for e in ti.static(range(3)):
-            ia, ib = ti.static(e, (e + 1) % 3)
-            xa, xb = P[ia][0], P[ib][0]
-            lo, hi = ti.min(xa, xb), ti.max(xa, xb)
-            inside = False
-            if ti.static(right):
-                inside = lo <= xr and xr < hi
-            else:
-                inside = lo < xr and xr <= hi
-            if inside:
-                s = (xr - xa) / (xb - xa)
-                yy = P[ia][1] + s * (P[ib][1] - P[ia][1])
-                if count == 0:
-                    y[0] = yy
-                    W[0, ia] = 1.0 - s
-                    W[0, ib] = s
-                else:
-                    y[1] = yy
-                    W[1, ia] = 1.0 - s
-                    W[1, ib] = s
-                count += 1
-        return count, y, W
-
-    @ti.func
-    def segment_below(self, y, v, yn):
-        """(length, value at the bottom, value at the top) of the part of segment y (2 heights,
-        values v) below height yn; values linear along the segment."""
-        ylo, yhi, vlo, vhi = y[0], y[1], v[0], v[1]
-        if ylo > yhi:
-            ylo, yhi, vlo, vhi = y[1], y[0], v[1], v[0]
-        length = 0.0
-        vtop = vlo
-        if yn > ylo:
-            top = ti.min(yhi, yn)
-            length = top - ylo
-            if yhi > ylo:
-                vtop = vlo + (vhi - vlo) * (top - ylo) / (yhi - ylo)
-        return length, vlo, vtop, ylo
-
-    @ti.func
     def node_column(self, xv, x0, w, ncols):
         return ti.min(ncols - 1, ti.max(0, ti.cast(ti.floor((xv - x0) / w), ti.i32)))
 
@@ -422,9 +373,9 @@ class LightModel:
             i2 = base + self.tri_nodes[t, 2]
             nt = ti.Vector([1.0 - cis[i0], 1.0 - cis[i1], 1.0 - cis[i2]])
             for side in ti.static(range(2)):
-                c, y, W = self.ray_hits(x[i0], x[i1], x[i2], p[0], side)
+                c, y, W = ray_hits(x[i0], x[i1], x[i2], p[0], side)
                 if c == 2:
-                    length, vlo, vtop, ylo = self.segment_below(y, W @ nt, p[1])
+                    length, vlo, vtop, ylo = segment_below(y, W @ nt, p[1])
                     if ti.static(side == 1):
                         tau_r += 0.5 * length * (vlo + vtop)
                     else:
@@ -505,45 +456,6 @@ class LightModel:
                          int(blend))
 
     # ---- steady Corbett-Warner march -------------------------------------------------
-    @ti.func
-    def _segment(self, v, g, ds):
-        """log(I/I_s) after a path ds/d (dimensionless) through material of activity g,
-        entering with log(I/I_s) = v.
-
-        With u = I/I_s and b = 1 - g the steady law du/ds = -u n_t / d, n_t = 1 - g u/(1 + u),
-        separates: F(u) = ln u + g ln(1 + b u)/b (b -> 0: ln u + u) drops by ds.  Solved for
-        the new v by Newton's method bracketed between Beer's law and no attenuation."""
-        b = 1.0 - g
-        target = v + self._lterm(v, g, b) - ds
-        lo = v - ds
-        hi = v
-        vn = lo
-        for _ in range(80):
-            eu = ti.exp(vn)
-            G = vn + self._lterm(vn, g, b) - target
-            if G > 0.0:
-                hi = vn
-            else:
-                lo = vn
-            dG = 1.0 + g * eu / (1.0 + b * eu)
-            step = G / dG
-            nxt = vn - step
-            if nxt <= lo or nxt >= hi:
-                nxt = 0.5 * (lo + hi)
-            done = ti.abs(nxt - vn) <= self.eps * (1.0 + ti.abs(vn))
-            vn = nxt
-            if done:
-                break
-        return vn
-
-    @ti.func
-    def _lterm(self, v, g, b):
-        eu = ti.exp(v)
-        r = g * eu
-        if b > 1e-6:
-            r = g * ti.log(1.0 + b * eu) / ti.max(b, 1e-6)
-        return r
-
     @ti.kernel
     def compute_intensity_steady(self, x: ti.template(), col_start: ti.template(), col_count: ti.template(),
                       bin_tri: ti.template(), x0: float, w: float, ncols: ti.i32, u0: float,
@@ -561,9 +473,9 @@ class LightModel:
                 i0, i1, i2 = self.tri_nodes[t, 0], self.tri_nodes[t, 1], self.tri_nodes[t, 2]
                 g3 = ti.Vector([self.node_active[i0], self.node_active[i1], self.node_active[i2]])
                 for side in ti.static(range(2)):
-                    c, y, W = self.ray_hits(x[base + i0], x[base + i1], x[base + i2], p[0], side)
+                    c, y, W = ray_hits(x[base + i0], x[base + i1], x[base + i2], p[0], side)
                     if c == 2:
-                        length, glo, gtop, ylo = self.segment_below(y, W @ g3, p[1])
+                        length, glo, gtop, ylo = segment_below(y, W @ g3, p[1])
                         if length > 0.0:
                             if glo >= 1.0 and gtop >= 1.0:
                                 s_act[side] += length
@@ -584,7 +496,7 @@ class LightModel:
                 v = v0
                 if mix == 0.0 and (act == 0.0 or inact == 0.0):
                     if act > 0.0:
-                        v = self._segment(v0, 1.0, act * inv_d)
+                        v = steady_segment(v0, 1.0, act * inv_d, self.eps)
                     else:
                         v = v0 - inact * inv_d
                 else:
@@ -615,18 +527,18 @@ class LightModel:
                 y = ti.Vector.zero(self.real, 2)
                 W = ti.Matrix.zero(self.real, 2, 3)
                 if side == 1:
-                    c, y, W = self.ray_hits(x[base + i0], x[base + i1], x[base + i2], p[0], 1)
+                    c, y, W = ray_hits(x[base + i0], x[base + i1], x[base + i2], p[0], 1)
                 else:
-                    c, y, W = self.ray_hits(x[base + i0], x[base + i1], x[base + i2], p[0], 0)
+                    c, y, W = ray_hits(x[base + i0], x[base + i1], x[base + i2], p[0], 0)
                 if c == 2:
-                    length, glo, gtop, ylo = self.segment_below(y, W @ g3, p[1])
+                    length, glo, gtop, ylo = segment_below(y, W @ g3, p[1])
                     later = ylo > cur_y or (ylo == cur_y and t > cur_t)
                     first = ylo < best_y or (ylo == best_y and t < best_t)
                     if length > 0.0 and later and first:
                         best_y, best_t, best_len, best_g = ylo, t, length, 0.5 * (glo + gtop)
             if best_t < 0:
                 break
-            v = self._segment(v, best_g, best_len * inv_d)
+            v = steady_segment(v, best_g, best_len * inv_d, self.eps)
             cur_y, cur_t = best_y, best_t
         return v
 
