@@ -124,6 +124,10 @@ def test_recorder_keeps_every_chunk_around_a_snap_and_the_regular_snapshots_as_b
                                      + (f" (thinned to every {snaps.every} chunks as the run went)" if kept < 8 else "")
                                      + f", plus {len(dense)} around the snap (every chunk)")
     assert (stays.snapshot_note() is None) == (kept >= 8)  # without a snap: only when fewer kept
+    # room for every sample (never thinned): nothing to say, however few were kept
+    sim_c = FakeSim()
+    roomy = drive(Recorder(sim_c, 1000), sim_c, lambda t: -200e-6)
+    assert roomy.every == 1 and roomy.regular_count() < 1000 and roomy.snapshot_note() is None
 
 
 # ---- in transit and the frames --------------------------------------------------------------
@@ -216,6 +220,14 @@ def test_fewer_frames_than_asked_is_said_on_stderr(tmp_path):
                      "raise output.snapshots for more"]
     quiet = lcetaichi_render(tmp_path, "--frames", "5")
     assert "note" not in quiet.stderr
+    # 9 kept of output.snapshots = 40: never thinned (it thins at 40, keeping 20), so more
+    # snapshots would not give more frames
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary["scene"].setdefault("output", {})["snapshots"] = 40
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    proc = lcetaichi_render(tmp_path, "--frames", "60")
+    assert [line for line in proc.stderr.splitlines() if line.startswith("lcetaichi: note:")] == [
+        "lcetaichi: note: 60 frames asked, 9 drawn: the run kept 9 snapshots; every one the run took"]
 
 
 def test_frame_labels_time_since_light_on():

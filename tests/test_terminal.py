@@ -89,8 +89,10 @@ def test_progress_refusal_force_and_provenance(tmp_path):
     assert len(re.findall(r"^stage \d/2 .*%", err, re.M)) >= 6  # every tenth at least
     snap = re.search(r"^term-snap: snapped down → up at t = (\S+) s \((\S+) s after light on\)$", err, re.M)
     assert snap, err
-    # the work done: explicit time steps, or (quasi-static, the draft preset) equilibria and snap steps
-    assert re.search(r"^term-snap: .* mid-span -?[\d.]+ µm, (\d+ steps|\d+ equilibria and \d+ snap steps)",
+    # the work done: explicit time steps, or (quasi-static, the draft preset) its steps, Newton
+    # iterations and snap steps
+    assert re.search(r"^term-snap: .* mid-span -?[\d.]+ µm, (\d+ steps|\d+ quasi-static steps "
+                     r"\(\d+ Newton iterations\) and \d+ snap steps)",
                      err, re.M), err
     summary = json.loads((out / "summary.json").read_text())
     # the live line times the crossing as the summary would (measure.first_crossing)

@@ -450,10 +450,15 @@ def render_run(run_dir, frames: int | None = None, fps: float = 10.0, t_from: fl
     if not picked:
         picked = [len(run.snap_time) - 1]
     if 0 < len(picked) < frames:
+        # the recorder thins its snapshots only when it holds output.snapshots of them, and keeps
+        # at least half as many after: below that it kept every one the run took
+        capacity = int((run.scene or {}).get("output", {}).get("snapshots", 0))
+        advice = ("raise output.snapshots for more" if 2 * len(run.snap_time) >= capacity
+                  else "every one the run took")
         print(f"lcetaichi: note: {frames} frames asked, {len(picked)} drawn: the run kept "
               f"{len(run.snap_time)} snapshots"
               + ("" if t_from is None and t_to is None else " (fewer in the --from/--to window)")
-              + "; raise output.snapshots for more", file=sys.stderr)
+              + f"; {advice}", file=sys.stderr)
     images = [run.render(i, size=size, dpi=dpi) for i in picked]
     ms = 1e3 * (time.perf_counter() - t0) / max(1, len(images))
     out = run.run_dir

@@ -168,10 +168,11 @@ class Recorder:
         """What to tell the user when the snapshots kept are not the output.snapshots asked
         (fewer after thinning, or more around a snap); None when they are."""
         kept, dense = self.regular_count(), len(self.traj.snap_time) - self.regular_count()
-        if kept >= self.max_snapshots and not dense:
+        # fewer kept, but never thinned: the run took no more (a short or quasi-static run)
+        if (kept >= self.max_snapshots or self.every == 1) and not dense:
             return None
         extra = f", plus {dense} around the snap (every chunk)" if dense else ""
-        if kept < self.max_snapshots:
+        if kept < self.max_snapshots and self.every > 1:
             text = (f"output.snapshots = {self.max_snapshots}: kept {kept} evenly spaced "
                     f"(thinned to every {self.every} chunks as the run went){extra}")
         else:

@@ -338,7 +338,8 @@ def finish_run(sim: Simulation, recorder: Recorder, live: LiveOutput, reports: l
     if note and not quiet:
         print(f"lcetaichi: note: {note}", file=sys.stderr)
     if not quiet and status != "interrupted":  # an interrupted run's line is the caller's
-        work = (f"{summary['newton_steps']} equilibria and {summary['dynamic_steps']} snap steps"
+        work = (f"{summary['newton_steps']} quasi-static steps ({summary['newton_iterations']} Newton "
+                f"iterations) and {summary['dynamic_steps']} snap steps"
                 if summary["solver"] == "quasistatic" else f"{sim.steps} steps")
         print(f"{scene.name}: {summary['final_state']} (from {summary['initial_state']}), "
               f"snapped={summary['snapped']}, mid-span {summary['mid_deflection_um']:.2f} µm, "
