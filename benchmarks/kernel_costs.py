@@ -13,6 +13,9 @@ Run it twice: the first run of a changed kernel compiles it into the offline cac
 import collections
 import sys
 import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def kernels(argv: list[str]) -> None:
@@ -70,7 +73,7 @@ def ast_shares(rows: int) -> None:
     from lcetaichi.scene.schema import load_scene
     from lcetaichi.sim.simulation import strip_model
     backend.ensure("cpu", 64)
-    mesh, material = strip_model(load_scene("scenes/clamped-dark-down.toml", [f"mesh.rows={rows}"]))
+    mesh, material = strip_model(load_scene(ROOT / "scenes" / "clamped-dark-down.toml", [f"mesh.rows={rows}"]))
     count.clear()
     t = time.perf_counter()
     Engine(mesh, material)  # compiles its load kernel and the element (evaluate) kernel

@@ -4,9 +4,11 @@
     python        the interpreter and numpy
     taichi        + import taichi
     init          + ti.init on the CPU (what `backend.ensure` does)
-    engine        + the package's run modules, an Engine at rows 4 (one load kernel)
-    force pass    + one force pass (the element kernel: Taichi's front end, then its compiled
-                  code loaded from the offline cache)
+    engine        + the package's run modules, an Engine at rows 4 (its load kernel, and since
+                  session 8 the element kernel too: the material goes in through it, so its
+                  front end and the loading of its compiled code are in this line)
+    force pass    + one force pass (before session 8 the element kernel's front end and
+                  loading; now one launch)
     dark run      `lcetaichi run clamped-dark-down.toml` at rows 4, quasi-static, render off
 
 The floor of any run of the engine is the "force pass" line: the dark strip's Newton

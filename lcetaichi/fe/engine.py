@@ -35,7 +35,7 @@ REPORT_SLOT = {key: slot for slot, key in enumerate(REPORT_KEYS)}  # column of E
 # the velocities), run the force pass, fill the report or take the status flags, read a node
 # field into io (EVAL_GET).  The fields put and got are NODE_* codes packed above the bits.
 EVAL_PUT, EVAL_REST, EVAL_REPORT, EVAL_TAKE_FLAGS, EVAL_GET, EVAL_PASS = 1, 2, 4, 8, 16, 32
-EVAL_CONTROLS = 64  # io[:CONTROL_COUNT] -> the 0-D control fields (before any force pass)
+EVAL_CONTROLS = 64  # io[:8] -> the 0-D control fields (_write_controls; before any force pass)
 EVAL_PUT_SHIFT, EVAL_GET_SHIFT = 8, 12
 EVAL_OUT = 3 + len(REPORT_KEYS)  # io's tail: elastic, nematic, status, then the report
 
@@ -172,7 +172,8 @@ class Engine(StripAccess):
                          pairs.astype(np.int32) if len(pairs) else np.zeros((1, 2), np.int32),
                          np.ascontiguousarray(mesh.qp_shape, dtype=np.float64),
                          np.ascontiguousarray(np.transpose(mesh.qp_grad, (0, 2, 1)), dtype=np.float64),
-                         np.ascontiguousarray(mesh.qp_weight, dtype=np.float64), *gather)
+                         np.ascontiguousarray(mesh.qp_weight, dtype=np.float64), *gather,
+                         float(mesh.qp_weight.sum()))
 
     @ti.kernel
     def load_kernel(self, X: ti.types.ndarray(dtype=ti.f64, ndim=2),
@@ -184,7 +185,8 @@ class Engine(StripAccess):
                     grad: ti.types.ndarray(dtype=ti.f64, ndim=3),
                     weight: ti.types.ndarray(dtype=ti.f64, ndim=1),
                     slot_start: ti.types.ndarray(dtype=ti.i32, ndim=1),
-                    slot: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+                    slot: ti.types.ndarray(dtype=ti.i32, ndim=1), area: ti.f64):
+        self.elem_area[None] = ti.cast(area, self.real)  # reference element area [m^2] (uniform mesh)
         for i in range(X.shape[0]):
             p = ti.Vector([ti.cast(X[i, 0], self.real), ti.cast(X[i, 1], self.real)])
             self.node_X[i] = p
@@ -277,8 +279,8 @@ class Engine(StripAccess):
         from Python compiles an accessor kernel of its own (~3 ms each, in every process)."""
         m = self.material
         values = np.array([m.shear_modulus, m.bulk_modulus, m.gent_jm, m.coupling, m.viscosity,
-                           np.cos(m.director_rad), np.sin(m.director_rad),
-                           float(self.mesh.qp_weight.sum()), self.damping_rate], dtype=np.float64)
+                           np.cos(m.director_rad), np.sin(m.director_rad), self.damping_rate],
+                          dtype=np.float64)
         self.evaluate_kernel(0, values, EVAL_CONTROLS)
 
     @ti.func
@@ -290,8 +292,7 @@ class Engine(StripAccess):
         self.coupling[None] = ti.cast(io[3], self.real)
         self.eta[None] = ti.cast(io[4], self.real)
         self.director[None] = ti.Vector([ti.cast(io[5], self.real), ti.cast(io[6], self.real)])
-        self.elem_area[None] = ti.cast(io[7], self.real)  # reference element area [m^2] (uniform mesh)
-        self.mass_damping[None] = ti.cast(io[8], self.real)
+        self.mass_damping[None] = ti.cast(io[7], self.real)
 
     # ---- element assembly -----------------------------------------------------------
     # The element's vectors are 9-vectors over its nodes (x components, y components), and its

@@ -32,10 +32,10 @@ Two ways to get the intensity at the nodes from a configuration:
                    the local intensity, not from the nodes, and each crossing segment is
                    integrated in closed form,  ln I + I/I_s  drops by ds / d  (all-trans
                    material that may not isomerize: Beer's law; a segment that straddles the
-                   material-mask edge uses its mean activity g, see `rays.steady_segment`).  Along a ray
-                   through material of one kind the result depends only on the total path
-                   length below the node, so no sorting is needed; a ray through both kinds is
-                   marched in height order.  The quasi-static steady solver
+                   material-mask edge uses its mean activity g, see
+                   `rays.steady_segment`).  Along a ray through material of one kind the result
+                   depends only on the total path length below the node, so no sorting is
+                   needed; a ray through both kinds is marched in height order.  The quasi-static steady solver
                    (run.steady.solve_steady).
 
 Isomerization (eq. 3):  dn_t/dt = -Gamma I n_t + (1 - n_t)/tau,  I_s = 1 / (Gamma tau).

@@ -13,10 +13,9 @@ comes from; a stage picks one driver:
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-
-from typing import TYPE_CHECKING
 
 from lcetaichi.fe.mesh import held_nodes
 from lcetaichi.light import masks
