@@ -42,6 +42,7 @@ def costs(rows: int) -> dict:
     eng = sim.engine
     eq = Equilibrium(eng, "clamped", sim.stress_scale, tol=1e-6)
     cis = np.zeros(eng.node_count)
+    eng.set_cis(cis)  # the field Newton balances is the engine's
     x = eq.solve(eng.positions(), cis)[0].x
     factor = eq.factor(x, cis)
     _, mode = eq.lowest_modes(factor, 1)
@@ -87,7 +88,7 @@ def profile(rows: int, overrides=()) -> None:
                         (tangent.Tangent, "matrix"), (drivers.LightDriver, "before_chunk"),
                         (drivers.LightDriver, "correct"), (strips.StripAccess, "chunk_report")):
         wrap(owner, name)
-    step = implicit.GeneralizedAlpha.step
+    step = implicit.GeneralizedAlpha.solve_step
 
     def counted(self, state, dt, cis):
         in_snap[0] = True
@@ -95,11 +96,11 @@ def profile(rows: int, overrides=()) -> None:
         out = step(self, state, dt, cis)
         in_snap[0] = False
         snap["steps"] += 1
-        snap["failed"] += out is None
+        snap["failed"] += out.state is None
         snap["iterations (accepted steps)"] += self.iterations - i0
         snap["factorisations"] += self.factorisations - f0
         return out
-    implicit.GeneralizedAlpha.step = counted
+    implicit.GeneralizedAlpha.solve_step = counted
 
     scene = load_scene("scenes/aperture-300um-45mW.toml",
                        [f"mesh.rows={rows}", "dynamics.solver=quasistatic", "output.render=false",

@@ -126,7 +126,7 @@ def test_the_positive_shift_is_the_least_on_its_grid_wherever_the_search_starts(
     assert least > 2  # the compressed flat strip needs a real shift
     for start in (0, least, least + 7, 39):
         eq._shift_k = start
-        shifted = eq._shifted(factor)
+        shifted = eq.least_positive_shift(factor)
         assert shifted.negative == 0 and eq._shift_k == least
         assert shifted.shift == pytest.approx(1e-7 * d * 2.0 ** least, rel=1e-12)
 
@@ -135,6 +135,7 @@ def test_a_free_strip_keeps_its_deformation_modes_and_loses_its_rigid_ones():
     sim = Simulation(small_scene(boundary="free", prestrain=0.0))
     eq = Equilibrium(sim.engine, "free", sim.stress_scale)
     cis = np.full(sim.engine.node_count, 0.3)
+    sim.engine.set_cis(cis)  # the caller's field, on the engine and to the tangent
     out, _ = eq.solve(sim.engine.positions(), cis)  # contracts along and swells across
     assert out.converged
     factor = eq.factor(out.x, cis)
@@ -187,8 +188,9 @@ def test_generalized_alpha_rings_at_the_lowest_mode_and_decays_at_the_damping_ra
     dt = 2 * np.pi / omega / 80
     t, q = [0.0], [amp]
     for n in range(400):  # five periods
-        state = alpha.step(state, dt, cis)
-        assert state is not None, alpha.reason
+        step = alpha.solve_step(state, dt, cis)
+        assert step.state is not None, step.reason
+        state = step.state
         t.append((n + 1) * dt)
         q.append(float(phi[:, 0] @ (eq.mass * (free_dofs(eq, state.x) - free_dofs(eq, x_eq)))))
     q = np.array(q)
@@ -201,3 +203,30 @@ def test_generalized_alpha_rings_at_the_lowest_mode_and_decays_at_the_damping_ra
     rate = -np.polyfit([t[i] for i in peaks], np.log([q[i] for i in peaks]), 1)[0]
     # mass damping decays the amplitude at gamma / 2; generalized-alpha adds its own (small) damping
     assert rate == pytest.approx(gamma / 2, rel=0.1)
+
+
+def test_generalized_alpha_resumes_from_its_state_with_the_same_digits(sim, eq):
+    """A step after set_state(get_state()) in a fresh integrator (its kept matrix rebuilt from
+    where it was taken) gives the same bits as the step of the integrator that kept it."""
+    eng = sim.engine
+    cis = np.full(eng.node_count, 0.2)
+    eng.set_cis(cis)
+    x_eq = eq.solve(eng.positions(), cis)[0].x
+    lam, phi = eq.lowest_modes(eq.factor(x_eq, cis), 1)
+    start = x_eq.copy()
+    start.reshape(-1)[eq.free] += 1e-2 * sim.mesh.thickness / np.max(np.abs(phi)) * phi[:, 0]
+    alpha = GeneralizedAlpha(eq, 0.05 * np.sqrt(lam[0]))
+    state = alpha.start(start, np.zeros(int(eq.free.sum())), cis)
+    dt = 2 * np.pi / np.sqrt(lam[0]) / 20
+    for _ in range(3):
+        state = alpha.solve_step(state, dt, cis).state
+    saved = alpha.get_state()
+    assert saved["kept_x"].size  # a matrix is kept: the resume has something to rebuild
+    resumed = GeneralizedAlpha(eq, alpha.damping)
+    resumed.set_state(saved)
+    for _ in range(2):
+        a, b = alpha.solve_step(state, dt, cis), resumed.solve_step(state, dt, cis)
+        assert a.state is not None and a.iterations == b.iterations and a.tangents == b.tangents
+        for name in ("x", "v", "a"):
+            assert np.array_equal(getattr(a.state, name), getattr(b.state, name))
+        state = a.state

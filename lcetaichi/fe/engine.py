@@ -13,6 +13,7 @@ The constitutive law (Gent + strain-nematic + mean-dilatation bulk + Kelvin-Voig
 fe/material.py; the per-strip host API (positions, chunk_report, ...) in fe/strips.py.
 """
 
+import enum
 import math
 
 import numpy as np
@@ -23,21 +24,23 @@ from lcetaichi.fe.material import (MaterialParams, bulk_energy_pressure, bulk_st
                                    kelvin_voigt_stress)
 from lcetaichi.fe.mesh import StripMesh
 from lcetaichi.fe.report import REPORT_KEYS, STATUS_NONFINITE
-from lcetaichi.fe.strips import (NODE_CIS, NODE_FORCE, NODE_INV_MASS, NODE_POSITION, NODE_VELOCITY,
-                                 StripAccess, StripView)
+from lcetaichi.fe.strips import StripAccess, StripView
+from lcetaichi.fe.transfer import (FIELD_BITS, GET_SHIFT, OUT_SIZE, PUT_SHIFT, NodeField, Transfer,
+                                   transfer_mode)
 
 # What Engine.report holds after a chunk (SI, per unit depth): the energies, the largest force
 # on a free node, the mid-span node, the shortest grid-neighbour spacing, and the status flags,
 # column k being fe/report.py's REPORT_KEYS[k] (the one table of the report's names).
 REPORT_SLOT = {key: slot for slot, key in enumerate(REPORT_KEYS)}  # column of Engine.report
 
-# Engine.evaluate_kernel's mode bits: write a node field from io (EVAL_PUT; & EVAL_REST: zero
-# the velocities), run the force pass, fill the report or take the status flags, read a node
-# field into io (EVAL_GET).  The fields put and got are NODE_* codes packed above the bits.
-EVAL_PUT, EVAL_REST, EVAL_REPORT, EVAL_TAKE_FLAGS, EVAL_GET, EVAL_PASS = 1, 2, 4, 8, 16, 32
-EVAL_CONTROLS = 64  # io[:8] -> the 0-D control fields (_write_controls; before any force pass)
-EVAL_PUT_SHIFT, EVAL_GET_SHIFT = 8, 12
-EVAL_OUT = 3 + len(REPORT_KEYS)  # io's tail: elastic, nematic, status, then the report
+
+class Assembly(enum.IntEnum):
+    """Where Engine.element_forces puts an element's nodal forces: a Taichi-time choice (each
+    value compiles a body of its own), made by the loop that calls it."""
+    SERIAL = 0  # node_f by a plain read-add-write: loops run serially, in a fixed order
+    ATOMIC = 1  # node_f by atomic adds: parallel loops
+    GATHER = 2  # elem_f, element-local: each node sums its entries afterwards (no atomics)
+
 
 # Boundary of a Q9 element, counter-clockwise, as (start, mid-side, end) local nodes (a = p + 3 q).
 Q9_EDGES = ((0, 1, 2), (2, 5, 8), (8, 7, 6), (6, 3, 0))
@@ -212,51 +215,51 @@ class Engine(StripAccess):
 
     @ti.func
     def put_nodes(self, b, which, io: ti.template()):
-        """Strip b's node field `which` (NODE_*) = io, node i's values at io[w i + c] (w its
-        NODE_WIDTH)."""
+        """Strip b's node field `which` (a NodeField code) = io, node i's values at io[w i + c]
+        (w its width)."""
         N = self.node_count
         for i in range(N):
             k = b * N + i
-            if which == NODE_CIS:
+            if which == NodeField.CIS:
                 self.node_cis[k] = ti.cast(io[i], self.real)
-            elif which == NODE_INV_MASS:
+            elif which == NodeField.INV_MASS:
                 self.node_inv_mass[k] = ti.cast(io[i], self.real)
             else:  # a vector field: two entries a node
                 v = ti.Vector([ti.cast(io[2 * i], self.real), ti.cast(io[2 * i + 1], self.real)])
-                if which == NODE_POSITION:
+                if which == NodeField.POSITION:
                     self.node_x[k] = v
-                elif which == NODE_VELOCITY:
+                elif which == NodeField.VELOCITY:
                     self.node_v[k] = v
                 else:
                     self.node_f[k] = v
 
     @ti.func
     def get_nodes(self, b, which, io: ti.template()):
-        """io = strip b's node field `which` (NODE_*), laid out as in put_nodes."""
+        """io = strip b's node field `which` (a NodeField code), laid out as in put_nodes."""
         N = self.node_count
         for i in range(N):
             k = b * N + i
-            if which == NODE_CIS:
+            if which == NodeField.CIS:
                 io[i] = ti.cast(self.node_cis[k], ti.f64)
-            elif which == NODE_INV_MASS:
+            elif which == NodeField.INV_MASS:
                 io[i] = ti.cast(self.node_inv_mass[k], ti.f64)
             else:
                 v = self.node_f[k]
-                if which == NODE_POSITION:
+                if which == NodeField.POSITION:
                     v = self.node_x[k]
-                elif which == NODE_VELOCITY:
+                elif which == NodeField.VELOCITY:
                     v = self.node_v[k]
                 io[2 * i] = ti.cast(v[0], ti.f64)
                 io[2 * i + 1] = ti.cast(v[1], ti.f64)
 
-    def write_nodes(self, b: int, which: int, a: np.ndarray) -> None:
-        """Strip b's node field `which` (NODE_*) = a, (N, NODE_WIDTH[which])."""
+    def write_nodes(self, b: int, which: NodeField, a: np.ndarray) -> None:
+        """Strip b's node field `which` = a, (N, which.width)."""
         self.evaluate_kernel(b, np.ascontiguousarray(a, dtype=np.float64).reshape(-1),
-                             EVAL_PUT | which << EVAL_PUT_SHIFT)
+                             transfer_mode(put=which))
 
-    def read_nodes(self, b: int, which: int, a: np.ndarray) -> None:
-        """a, (N, NODE_WIDTH[which]) C-contiguous float64 = strip b's node field `which`."""
-        self.evaluate_kernel(b, a.reshape(-1), EVAL_GET | which << EVAL_GET_SHIFT)
+    def read_nodes(self, b: int, which: NodeField, a: np.ndarray) -> None:
+        """a, (N, which.width) C-contiguous float64 = strip b's node field `which`."""
+        self.evaluate_kernel(b, a.reshape(-1), transfer_mode(get=which))
 
     def strip(self, b: int) -> StripAccess:
         """Strip b (0 is the Engine itself)."""
@@ -276,12 +279,12 @@ class Engine(StripAccess):
 
     def _write_controls(self) -> None:
         """Every 0-D control field in one launch of the evaluate kernel: a field's first write
-        from Python compiles an accessor kernel of its own (~3 ms each, in every process)."""
+        from Python compiles an accessor kernel of its own, in every process."""
         m = self.material
         values = np.array([m.shear_modulus, m.bulk_modulus, m.gent_jm, m.coupling, m.viscosity,
                            np.cos(m.director_rad), np.sin(m.director_rad), self.damping_rate],
                           dtype=np.float64)
-        self.evaluate_kernel(0, values, EVAL_CONTROLS)
+        self.evaluate_kernel(0, values, transfer_mode(Transfer.CONTROLS))
 
     @ti.func
     def put_controls(self, io: ti.template()):
@@ -335,13 +338,13 @@ class Engine(StripAccess):
         return area / 6.0
 
     @ti.func
-    def element_forces(self, e, atomic: ti.template()):
-        """Add element e's forces -dU/dx to node_f; return its elastic, nematic energies and
-        viscous power.  The quadrature loops stay runtime loops: unrolled they ran 2-3x faster
-        but cost ~19 s of Taichi's Python front end per Engine and process (the offline cache
-        does not skip that part).  `atomic`: True adds into node_f atomically (parallel loops), False
-        with a plain read-add-write (serialised loops: a float64 atomic add is a compare-and-swap
-        loop on a CPU), 2 writes element-local forces to elem_f for the gather step."""
+    def element_forces(self, e, assembly: ti.template()):
+        """Add element e's forces -dU/dx where `assembly` (an Assembly) says; return its
+        elastic, nematic energies and viscous power.  SERIAL is a plain read-add-write for
+        serialised loops (a float64 atomic add is a compare-and-swap loop on a CPU).  The
+        quadrature loops stay runtime loops: unrolled they run faster but multiply the work of
+        Taichi's Python front end, paid per Engine and process (the offline cache does not skip
+        it; benchmarks/kernel_costs.py --ast counts it)."""
         b = e // self.elem_count  # the strip
         xs, ys = self.element_gather(e, self.node_x)
         cis = ti.Vector.zero(self.real, 9)
@@ -362,8 +365,8 @@ class Engine(StripAccess):
             gx, gy = self.qp_grad_x[g], self.qp_grad_y[g]
             F = ti.Matrix([[self.dot9(xs, gx), self.dot9(xs, gy)], [self.dot9(ys, gx), self.dot9(ys, gy)]])
             c = self.dot9(self.qp_shape[g], cis)
-            # read at each point, as before the law left this class: hoisted out of the loop, they
-            # change the parallel step's last bits (fast math)
+            # read at each point: hoisted out of the loop, they change the parallel step's last
+            # bits (fast math)
             mu, jm, coupling, director = self.mu[None], self.jm[None], self.coupling[None], self.director[None]
             W_gent, W_nem, P, J, Finv_T = gent_nematic(F, c, director, mu, jm, coupling, self.status, b)
             P += bulk_stress(p_bulk, J, Finv_T)
@@ -378,10 +381,11 @@ class Engine(StripAccess):
             fy -= wg * (P[1, 0] * gx + P[1, 1] * gy)
             w_el += wg * W_gent
             w_nem += wg * W_nem
+        gather, atomic = ti.static(assembly == Assembly.GATHER, assembly == Assembly.ATOMIC)
         for a in ti.static(range(9)):
             n = self.elem_nodes[e, a]
             fa = ti.Vector([fx[a], fy[a]])
-            if ti.static(atomic == 2):  # element-local: the parallel step gathers them
+            if ti.static(gather):  # the parallel step gathers them
                 self.elem_f[e * 9 + a] = fa
             elif ti.static(atomic):
                 self.node_f[n] += fa
@@ -392,78 +396,72 @@ class Engine(StripAccess):
     # ---- kernels ---------------------------------------------------------------------
     # Per-strip kernels take the strip b; node i of it is entry b N + i.
     @ti.func
-    def force_pass(self, b, run):
-        """run = 0 loops over nothing (a runtime switch that keeps the loops outermost)."""
-        N, E = self.node_count * run, self.elem_count * run
+    def force_pass(self, b, on):
+        """node_f = -dU/dx and the energies of strip b when on = 1; on = 0 (a runtime value)
+        makes every loop empty: a switch that keeps the loops outermost, so parallel."""
+        N, E = self.node_count * on, self.elem_count * on
         for i in range(b * N, b * N + N):
             self.node_f[i] = ti.Vector([0.0, 0.0])
         if ti.static(self.deterministic):  # inside one serial task: sum in locals, in order
             elastic = 0.0
             nematic = 0.0
             for e in range(b * E, b * E + E):
-                w_el, w_nem, w_visc = self.element_forces(e, False)
+                w_el, w_nem, w_visc = self.element_forces(e, Assembly.SERIAL)
                 elastic += w_el
                 nematic += w_nem
-            if run:
+            if on:
                 self.energy_elastic[b] = elastic
                 self.energy_nematic[b] = nematic
         else:
-            if run:
+            if on:
                 self.energy_elastic[b] = 0.0
                 self.energy_nematic[b] = 0.0
             for e in range(b * E, b * E + E):
-                w_el, w_nem, w_visc = self.element_forces(e, True)
+                w_el, w_nem, w_visc = self.element_forces(e, Assembly.ATOMIC)
                 self.energy_elastic[b] += w_el
                 self.energy_nematic[b] += w_nem
 
     @ti.func
-    def forces_in_order(self, b, run):
+    def forces_in_order(self, b, on):
         if ti.static(self.deterministic):
             # one serial block: a fixed sum order, and no task dispatch per loop (each
-            # top-level loop or statement is a task costing tens of microseconds)
+            # top-level loop or statement is a task of its own, dispatched apart)
             ti.loop_config(serialize=True)
             for _ in range(1):
-                self.force_pass(b, run)
+                self.force_pass(b, on)
         else:
-            self.force_pass(b, run)
+            self.force_pass(b, on)
 
     @ti.kernel
     def evaluate_kernel(self, b: ti.i32, io: ti.types.ndarray(dtype=ti.f64, ndim=1), mode: ti.i32):
-        """Every host transfer and force pass of strip b, by the bits of mode (EVAL_*): write
-        io into node field `put` (& EVAL_REST: velocities zeroed); the forces -dU/dx and
-        energies (node_f, energy_*; & EVAL_PASS) with io[2 N:] = [elastic, nematic, status];
-        then the report (& EVAL_REPORT, io[2 N + 3:]) or a take of the status flags (&
-        EVAL_TAKE_FLAGS); io = node field `get` (& EVAL_GET); & EVAL_CONTROLS: the control
-        fields from io first (_write_controls).  One kernel for all of them, and
-        one array: every kernel costs its front end and its loading in each process (0.5 s and
-        0.15 s for this one; benchmarks/kernel_costs.py), a field's from_numpy / to_numpy is a
-        kernel of its own, and each array argument adds to the Python cost of a launch."""
+        """Every host transfer and force pass of strip b, in one kernel and one array: what the
+        launch does is the mode word (fe/transfer.py: `transfer_mode`, the layout of io)."""
         N = self.node_count
-        put = (mode >> EVAL_PUT_SHIFT) & 15
-        get = (mode >> EVAL_GET_SHIFT) & 15
+        put = (mode >> PUT_SHIFT) & FIELD_BITS
+        get = (mode >> GET_SHIFT) & FIELD_BITS
         ti.loop_config(serialize=True)
         for _ in range(1):
-            if mode & EVAL_CONTROLS:
+            if mode & Transfer.CONTROLS:
                 self.put_controls(io)
-            if mode & EVAL_PUT:
+            if mode & Transfer.PUT:
                 self.put_nodes(b, put, io)
-                if mode & EVAL_REST:
+                if mode & Transfer.REST:
                     for i in range(N):
                         self.node_v[b * N + i] = ti.Vector([0.0, 0.0])
-        self.forces_in_order(b, 1 if mode & EVAL_PASS else 0)
+        self.forces_in_order(b, 1 if mode & Transfer.FORCES else 0)
         ti.loop_config(serialize=True)
         for _ in range(1):
-            if mode & EVAL_PASS:
+            if mode & Transfer.FORCES:
                 io[2 * N] = ti.cast(self.energy_elastic[b], ti.f64)
                 io[2 * N + 1] = ti.cast(self.energy_nematic[b], ti.f64)
                 io[2 * N + 2] = ti.cast(self.status[b], ti.f64)
-                if mode & EVAL_REPORT:
+                if mode & Transfer.REPORT:
                     self.fill_report(b)
                     for k in ti.static(range(len(REPORT_KEYS))):
                         io[2 * N + 3 + k] = ti.cast(self.report[b, k], ti.f64)
-                elif mode & EVAL_TAKE_FLAGS:
+                elif mode & Transfer.TAKE_FLAGS:
                     self.status[b] = 0
-            if mode & EVAL_GET:
+            if mode & Transfer.GET:
                 self.get_nodes(b, get, io)
 
     def evaluate_strip(self, b: int, x: np.ndarray | None = None, rest: bool = False,
@@ -471,18 +469,18 @@ class Engine(StripAccess):
                        forces: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The force pass on strip b (x: positions to place first, or None): (its forces
         (N, 2) [N/m] if `forces` (else empty), out = [elastic, nematic, status, report...])."""
-        mode = (EVAL_PASS | (EVAL_PUT if x is not None else 0) | (EVAL_REST if rest else 0)
-                | (EVAL_REPORT if report else 0) | (EVAL_TAKE_FLAGS if take_flags else 0)
-                | (EVAL_GET if forces else 0) | NODE_POSITION << EVAL_PUT_SHIFT
-                | NODE_FORCE << EVAL_GET_SHIFT)
+        flags = (Transfer.FORCES | (Transfer.REST if rest else 0) | (Transfer.REPORT if report else 0)
+                 | (Transfer.TAKE_FLAGS if take_flags else 0))
+        mode = transfer_mode(flags, put=NodeField.POSITION if x is not None else None,
+                             get=NodeField.FORCE if forces else None)
         n2 = 2 * self.node_count
-        io = np.empty(n2 + EVAL_OUT)
+        io = np.empty(n2 + OUT_SIZE)
         if x is not None:
             io[:n2] = np.asarray(x, dtype=np.float64).reshape(-1)
         self.evaluate_kernel(b, io, mode)
         return io[:n2].reshape(-1, 2) if forces else io[:0], io[n2:]
 
-    def forces_kernel(self, b: int) -> None:
+    def compute_strip_forces(self, b: int) -> None:
         """Fill strip b's node_f with -dU/dx and its elastic/nematic energies."""
         self.evaluate_strip(b)
 
@@ -548,8 +546,8 @@ class Engine(StripAccess):
     @ti.kernel
     def advance_serial(self):
         """strip_steps[b] leapfrog steps of strip_dt[b] for every strip b, in one launch with
-        the loops serialised (fastest on one CPU core).  No energies: summing them costs 30 %
-        of a step (chunk_report computes them once)."""
+        the loops serialised (fastest on one CPU core).  No energies: summing them would add
+        to every step; chunk_report computes them once."""
         N, E = self.node_count, self.elem_count
         ti.loop_config(serialize=True)
         for _ in range(1):  # one serial block (one task)
@@ -561,7 +559,7 @@ class Engine(StripAccess):
                     for i in range(b * N, b * N + N):
                         self.kick_drift(i, dt)
                     for e in range(b * E, b * E + E):
-                        w_el, w_nem, w_visc = self.element_forces(e, False)
+                        w_el, w_nem, w_visc = self.element_forces(e, Assembly.SERIAL)
                         if ti.static(self.viscous):
                             dissipated += dt * w_visc
                     for i in range(b * N, b * N + N):
@@ -600,7 +598,7 @@ class Engine(StripAccess):
         for e in range(self.strips * E):
             b = e // E
             if step < self.strip_steps[b]:
-                w_el, w_nem, w_visc = self.element_forces(e, 2)
+                w_el, w_nem, w_visc = self.element_forces(e, Assembly.GATHER)
                 if ti.static(self.viscous):
                     self.energy_dissipated[b] += self.strip_dt[b] * w_visc
         for i in range(self.strips * N):

@@ -10,10 +10,10 @@ v_(1-af), x_(1-af) likewise.  From the spectral radius at infinity rho_inf:
     beta = (1 - am + af)^2 / 4
 - second order, unconditionally stable, high modes damped (rho_inf < 1); the trapezoidal rule
 (rho_inf = 1) can go unstable on a nonlinear snap; the default 0.5 damps the stiff modes of the
-snap (fewer failed Newton solves at rows 4 than 0.8, the same crossing).  Each step is a Newton
-solve for x1 with  J = M ((1 - am) / (beta dt^2) + gamma_d (1 - af) g / (beta dt)) + (1 - af) K,
-the tangent factorised at the step's start and refreshed where it contracts the residual
-less than fourfold an iteration.
+snap, which Newton would otherwise have to follow.  Each step is a Newton solve for x1
+(fe/newton.py) with  J = M ((1 - am) / (beta dt^2) + gamma_d (1 - af) g / (beta dt)) + (1 - af) K,
+the last step's matrix kept while it contracts the residual at least fourfold an iteration,
+and refreshed where it does not.
 """
 
 from __future__ import annotations
@@ -22,8 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lcetaichi.fe.equilibrium import Equilibrium, _accept_step, _status_reason
-from lcetaichi.fe.measure import largest_move
+from lcetaichi.fe.equilibrium import Equilibrium
+from lcetaichi.fe.ldl import Factor
+from lcetaichi.fe.newton import LineSearch, Point, newton
+from lcetaichi.fe.report import status_reason
 
 
 # Newton's step may be halved this often; a shorter step than that means the tangent no longer
@@ -39,10 +41,29 @@ class AlphaState:
     a: np.ndarray
 
 
+@dataclass
+class AlphaStep:
+    """One step's outcome: the state at its end, or None and why Newton failed."""
+    state: AlphaState | None
+    reason: str = ""
+    iterations: int = 0  # Newton iterations
+    tangents: int = 0  # matrices factorised
+
+
+@dataclass
+class AlphaPoint(Point):
+    """One candidate x1 of a step (Point.x, over the free dofs), with what follows from it;
+    Point.residual is the balance R = L - f, Point.merit the step's potential Pi."""
+    a1: np.ndarray
+    v1: np.ndarray
+    pos: np.ndarray  # the positions where the forces were taken, x_(1-af)
+
+
 class GeneralizedAlpha:
     """Implicit steps of one strip.  eq: its Equilibrium (forces, tangent, free dofs, masses);
     damping: gamma_d [1/s]; tol: Newton converges when the largest free force imbalance is below
-    tol * stress_scale."""
+    tol * stress_scale.  The cis field is the caller's, as for Equilibrium.solve: on the engine
+    (the forces) and the `cis` of `start` and `solve_step` (the tangent) the same field."""
 
     def __init__(self, eq: Equilibrium, damping: float, rho_inf: float = 0.5, tol: float = 1e-7,
                  max_iter: int = 12):
@@ -52,10 +73,10 @@ class GeneralizedAlpha:
         self.af = r / (r + 1.0)
         self.g = 0.5 - self.am + self.af
         self.beta = 0.25 * (1.0 - self.am + self.af) ** 2
-        self.iterations = 0
-        self.factorisations = 0
-        self._kept = None  # (the last converged step's factorised matrix, its coef)
-        self.reason = ""
+        self.iterations = 0  # Newton iterations of the converged steps
+        self.factorisations = 0  # matrices factorised, every step
+        self._kept: tuple[Factor, float] | None = None  # the last converged step's matrix, coef
+        self.reason = ""  # why the last `step` failed (the old call's side channel)
 
     def start(self, x: np.ndarray, v_free: np.ndarray, cis: np.ndarray) -> AlphaState:
         """The state at rest or moving with v_free: its acceleration from the balance."""
@@ -64,7 +85,14 @@ class GeneralizedAlpha:
         return AlphaState(np.array(x, dtype=np.float64), np.array(v_free, dtype=np.float64), a)
 
     def step(self, s: AlphaState, dt: float, cis: np.ndarray) -> AlphaState | None:
-        """One step of dt at the cis field `cis`; None if Newton fails (self.reason says why).
+        """solve_step's state, None if Newton failed (self.reason says why): the call
+        sim/quasistatic reads today; solve_step's result carries the reason itself."""
+        out = self.solve_step(s, dt, cis)
+        self.reason = out.reason
+        return out.state
+
+    def solve_step(self, s: AlphaState, dt: float, cis: np.ndarray) -> AlphaStep:
+        """One step of dt at the cis field `cis`.
 
         The balance R(x1) = 0 is the stationarity of the step's incremental potential
             Pi(x1) = L^T (coef M)^-1 L / 2 + U(x_(1-af)) / (1 - af),
@@ -86,7 +114,7 @@ class GeneralizedAlpha:
             f, energy, status = eq.evaluate(pos)
             L = m * ((1.0 - am) * a1 + am * s.a) + c * m * ((1.0 - af) * v1 + af * s.v)
             merit = 0.5 * float(L @ (L / (coef * m))) + energy / (1.0 - af)
-            return _Trial(x1, a1, v1, pos, L - f, merit, status)
+            return AlphaPoint(x1, L - f, merit, status, a1, v1, pos)
 
         # predictor: the lowest Pi of x1 = x0, constant velocity and constant acceleration
         # (x0 near the fold; the others in the transit, where x0 is a step's move away)
@@ -95,74 +123,56 @@ class GeneralizedAlpha:
             other = at(guess)
             if not other.status and other.merit < now.merit:
                 now = other
-        if now.status:
-            self.reason = _status_reason(now.status)
-            return None
+        if now.status:  # the last step's matrix stays kept
+            return AlphaStep(None, status_reason(now.status))
         # the last step's matrix, if its dt was this one's: kept while it contracts fast
-        factor = self._kept[0] if self._kept is not None and self._kept[1] == coef else None
+        kept = self._kept[0] if self._kept is not None and self._kept[1] == coef else None
         self._kept = None
-        fresh, prior = False, np.inf
-        for it in range(self.max_iter + 1):
-            res = eq.residual_of(now.R)
-            if res < self.tol:
-                full = full0.copy()
-                full[eq.free.reshape(-1, 2)] = now.x1
-                self.iterations += it
-                self._kept = (factor, coef) if factor is not None else None
-                return AlphaState(full, now.v1, now.a1)
-            if it == self.max_iter:
-                break
-            if factor is None or res > 0.25 * prior:  # a tangent kept while it contracts fast
-                factor, fresh = self._factor(now.pos, cis, coef), True
-            prior = res
-            dx = factor.solve(-now.R)
-            trial = self._line_search(now, dx, at)
-            if trial is None and not fresh:  # an old tangent: refresh it and try again
-                factor, fresh = self._factor(now.pos, cis, coef), True
-                dx = factor.solve(-now.R)
-                trial = self._line_search(now, dx, at)
-            if trial is None:
-                break
-            now, fresh = trial, False
-        if not self.reason:
-            self.reason = f"generalized-alpha: Newton did not converge in {self.max_iter} iterations"
-        return None
+        search = LineSearch(eq.max_step, MAX_HALVINGS + 1, eq.stress_scale, "generalized-alpha",
+                            "the step's potential")
+        out = newton(now, at=at, tangent=lambda p: self._factor(p.pos, cis, coef),
+                     direction=_newton_step, search=search, tol=self.tol, max_iter=self.max_iter,
+                     factor=kept)
+        if not out.converged:
+            reason = out.reason or f"generalized-alpha: Newton did not converge in {self.max_iter} iterations"
+            return AlphaStep(None, reason, out.iterations, out.tangents)
+        full = full0.copy()
+        full[eq.free.reshape(-1, 2)] = out.point.x
+        self.iterations += out.iterations
+        self._kept = (out.factor, coef) if out.factor is not None else None
+        return AlphaStep(AlphaState(full, out.point.v1, out.point.a1), "", out.iterations,
+                         out.tangents)
 
-    def _factor(self, pos, cis, coef):
+    def _factor(self, pos, cis, coef) -> Factor:
+        """The step's matrix J = coef M + (1 - af) K(pos), factorised."""
         K = self.eq.tangent.matrix(pos, cis)
         K.data *= 1.0 - self.af
         self.factorisations += 1
-        return self.eq.ldl.factorise(self.eq.shifted(K, coef * self.eq.mass))
+        return self.eq.ldl.factorise(self.eq.add_to_diagonal(K, coef * self.eq.mass),
+                                     x=np.array(pos, dtype=np.float64),
+                                     cis=np.array(cis, dtype=np.float64))
 
-    def _line_search(self, now, dx, at):
-        """Backtrack along dx (capped at the equilibrium's largest nodal move) until Pi falls
-        (Armijo) or, near round-off, the residual does; the new trial or None (self.reason)."""
-        eq = self.eq
-        move = largest_move(dx)  # free dofs come in (x, y) pairs: held nodes drop both
-        alpha = min(1.0, eq.max_step / move) if move > 0 else 1.0
-        slope = float(now.R @ dx)
-        res0 = eq.residual_of(now.R)
-        noise = 1e-12 * max(abs(now.merit), 1e-30)
-        self.reason = "generalized-alpha: no step along the Newton direction lowers the step's potential"
-        for _ in range(MAX_HALVINGS + 1):
-            trial = at(now.x1 + alpha * dx)
-            if trial.status:
-                self.reason = "generalized-alpha: " + _status_reason(trial.status) + " along every step tried"
-            elif _accept_step(trial.merit, now.merit, 1e-4 * alpha * slope, noise,
-                              eq.residual_of(trial.R) < res0):
-                self.reason = ""
-                return trial
-            alpha *= 0.5
-        return None
+    # ---- checkpoints -----------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """What the next step takes from this one, as arrays: the kept matrix as where it was
+        taken (positions, cis field, coef; empty when none) and the counters."""
+        factor, coef = self._kept if self._kept is not None else (None, np.nan)
+        return {"kept_x": factor.x if factor is not None else np.zeros(0),
+                "kept_cis": factor.cis if factor is not None else np.zeros(0),
+                "kept_coef": np.array(coef),
+                "iterations": np.array(self.iterations), "factorisations": np.array(self.factorisations)}
+
+    def set_state(self, state: dict) -> None:
+        """Back to get_state's state: the kept matrix rebuilt from where it was taken (the same
+        digits), so a resumed snap takes the same Newton iterations."""
+        x = np.asarray(state["kept_x"])
+        cis, coef = np.asarray(state["kept_cis"]), float(state["kept_coef"])
+        self._kept = (self._factor(x, cis, coef), coef) if x.size else None
+        self.iterations = int(state["iterations"])
+        self.factorisations = int(state["factorisations"])
 
 
-@dataclass
-class _Trial:
-    """One candidate x1 of a step, with what follows from it."""
-    x1: np.ndarray
-    a1: np.ndarray
-    v1: np.ndarray
-    pos: np.ndarray  # the positions where the forces were taken, x_(1-af)
-    R: np.ndarray
-    merit: float
-    status: int
+def _newton_step(factor: Factor, now: AlphaPoint) -> tuple[np.ndarray, float]:
+    """J dx = -R, and Pi's slope along dx (R = grad Pi)."""
+    dx = factor.solve(-now.residual)
+    return dx, float(now.residual @ dx)

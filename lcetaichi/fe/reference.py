@@ -2,8 +2,9 @@
 the tests' force oracle.
 
 Written from SPEC section 2, independently of the Taichi kernels: whole-mesh array operations
-over (element, quadrature point) instead of a loop per element, the stress written through the
-cofactor cof(F) = J F^-T, and the assembly by `np.bincount`.  Same model, to round-off:
+over (element, quadrature point) instead of a loop per element (the kinematics of
+fe/kinematics.py, which the tangent shares), the stress written through the cofactor
+cof(F) = J F^-T, and the assembly by `np.bincount`.  Same model, to round-off:
 
   Q9 elements, 3 x 3 Gauss points g with weights w_g (mesh.qp_weight, sums to the area A_e).
   At each point, with F the in-plane deformation gradient (F_zz = 1), J = det F, C = F^T F,
@@ -31,6 +32,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from lcetaichi.fe.kinematics import ElementKinematics, cofactor, jacobian
+
 if TYPE_CHECKING:  # numpy only at run time: the oracle does not import Taichi
     from lcetaichi.fe.material import MaterialParams
     from lcetaichi.fe.mesh import StripMesh
@@ -39,60 +42,40 @@ if TYPE_CHECKING:  # numpy only at run time: the oracle does not import Taichi
 class ReferenceStrip:
     """The strip's forces, energies and leapfrog step in numpy (float64 unless `dtype`).
 
-    Arrays over (element, point) are kept one per tensor component, shape (E, 9): the 2 x 2
-    algebra is then written out by components, which numpy runs far faster than batched 2 x 2
-    einsums."""
+    Arrays over (element, point) are kept one per tensor component, shape (E, 9)
+    (fe/kinematics.py)."""
 
     def __init__(self, mesh: StripMesh, material: MaterialParams, mass_scaling: float = 1.0,
                  dtype=np.float64):
         self.mesh = mesh
         self.material = material
         self.dtype = np.dtype(dtype)
-        real = self.dtype
-        self.conn = np.asarray(mesh.elem_nodes, dtype=np.intp)  # (E, 9)
+        self.kinematics = kin = ElementKinematics(mesh, self.dtype)
+        self.conn = kin.conn  # (E, 9)
         self._flat_conn = self.conn.ravel()
         self.node_count = mesh.node_count
         self.elem_count = mesh.elem_count
-        self.weight = mesh.qp_weight.astype(real)  # (9,) w_g [m^2]
-        self.elem_area = float(mesh.qp_weight.sum())  # A_e, the same for every element
-        grad = mesh.qp_grad.astype(real)  # (g, a, J): dN_a/dX_J at point g
-        # gather: dx_i/dX_J at (e, g) = sum_a x_i[e, a] grad[g, a, J]  ->  x_i[conn] @ gather,
-        # columns (J, g)
-        self._gather = np.ascontiguousarray(grad.transpose(1, 2, 0).reshape(9, 18))
+        self.weight = kin.weight  # (9,) w_g [m^2]
+        self.elem_area = kin.area  # A_e, the same for every element
         # scatter: f_i[e, a] = -sum_(J, g) w_g P_iJ[e, g] grad[g, a, J], rows (J, g)
+        grad = mesh.qp_grad.astype(self.dtype)  # (g, a, J): dN_a/dX_J at point g
         self._scatter = np.ascontiguousarray(grad.transpose(2, 0, 1).reshape(18, 9))
-        self._shape_t = np.ascontiguousarray(mesh.qp_shape.T.astype(real))  # (a, g)
         self.mass = mesh.node_volume * material.density * mass_scaling
         n = np.array([np.cos(material.director_rad), np.sin(material.director_rad)])
         # M = n n - I/3 in the plane; its zz entry multiplies E_zz = 0
         self.nematic_tensor = np.outer(n, n) - np.eye(2) / 3.0
 
-    # ---- kinematics ----------------------------------------------------------------------
-    def gradients(self, x):
-        """Components of F = dx/dX (or of Fdot, given velocities): F[i][J], each (E, 9)."""
-        x = np.asarray(x, dtype=self.dtype)
-        out = []
-        for i in range(2):
-            g = x[:, i][self.conn] @ self._gather  # (E, 18), columns (J, g)
-            out.append([g[:, :9], g[:, 9:]])
-        return out
-
-    def point_cis(self, cis) -> np.ndarray:
-        """Cis fraction at every point, (E, 9)."""
-        c = np.broadcast_to(np.asarray(cis, dtype=self.dtype), (self.node_count,))
-        return c[self.conn] @ self._shape_t
-
     # ---- constitutive law ----------------------------------------------------------------
     def _element_terms(self, x, cis, v=None, viscous=True):
         """Energy densities W_gent, W_nem (E, 9), the total Piola stress P[i][J] (E, 9) each,
-        the element log mean dilatation (E,) and the viscous power (E,) or None."""
+        and the element log mean dilatation (E,)."""
         mat = self.material
         mu, jm, a, K = mat.shear_modulus, mat.gent_jm, mat.coupling, mat.bulk_modulus
-        (f11, f12), (f21, f22) = self.gradients(x)
-        c = self.point_cis(cis)
-        J = f11 * f22 - f12 * f21
-        # cofactor cof(F) = J F^-T
-        cof = ((f22, -f21), (-f12, f11))
+        F = self.kinematics.gradient(x)
+        (f11, f12), (f21, f22) = F
+        c = self.kinematics.at_points(cis)
+        J = jacobian(F)
+        cof = cofactor(F)  # J F^-T
         trC = f11 * f11 + f12 * f12 + f21 * f21 + f22 * f22
         j23 = J ** (-2.0 / 3.0)
         I1bar = j23 * (trC + 1.0)  # F_zz = 1
@@ -113,25 +96,22 @@ class ReferenceStrip:
         EM = 0.5 * ((C11 - 1.0) * m11 + 2.0 * C12 * m12 + (C22 - 1.0) * m22)
         amc = a * mu * c
         W_nem = amc * EM
-        F = ((f11, f12), (f21, f22))
         P = [[s_f * F[i][j] - s_c * cof[i][j]
               + amc * (F[i][0] * (m11 if j == 0 else m12) + F[i][1] * (m12 if j == 0 else m22))
               for j in range(2)] for i in range(2)]
-        power = None
         eta = mat.viscosity
         if eta > 0.0 and viscous:
             if v is None:
                 raise ValueError("a Kelvin-Voigt material needs the velocities v")
-            Fd = self.gradients(v)
+            Fd = self.kinematics.gradient(v)
             # L = Fdot F^-1 = Fdot cof^T / J;  D = sym L;  P_v = 2 eta D cof(F)
             L = [[(Fd[i][0] * cof[j][0] + Fd[i][1] * cof[j][1]) / J for j in range(2)]
                  for i in range(2)]
             D = [[0.5 * (L[i][j] + L[j][i]) for j in range(2)] for i in range(2)]
             Pv = [[2.0 * eta * (D[i][0] * cof[0][j] + D[i][1] * cof[1][j]) for j in range(2)]
                   for i in range(2)]
-            power = sum(Pv[i][j] * Fd[i][j] for i in range(2) for j in range(2)) @ self.weight
             P = [[P[i][j] + Pv[i][j] for j in range(2)] for i in range(2)]
-        return W_gent, W_nem, P, lnJbar, power
+        return W_gent, W_nem, P, lnJbar
 
     # ---- public API ----------------------------------------------------------------------
     def forces(self, x, cis, v=None) -> np.ndarray:
@@ -147,16 +127,10 @@ class ReferenceStrip:
 
     def energy(self, x, cis) -> tuple[float, float]:
         """(elastic = Gent + bulk, nematic) energy per unit depth [J/m]."""
-        W_gent, W_nem, _, lnJbar, _ = self._element_terms(x, cis, viscous=False)
+        W_gent, W_nem, _, lnJbar = self._element_terms(x, cis, viscous=False)
         K = self.material.bulk_modulus
         elastic = float((W_gent @ self.weight).sum() + self.elem_area * 0.5 * K * (lnJbar ** 2).sum())
         return elastic, float((W_nem @ self.weight).sum())
-
-    def viscous_power(self, x, v) -> float:
-        """Kelvin-Voigt dissipation rate sum_g w_g P_v : Fdot [W/m] (0 without viscosity)."""
-        if self.material.viscosity <= 0.0:
-            return 0.0
-        return float(self._element_terms(x, 0.0, v)[4].sum())
 
     def inverse_mass(self, prescribed=()) -> np.ndarray:
         """1/m per node with 0 at the prescribed nodes (the engine's node_inv_mass)."""

@@ -10,7 +10,7 @@ the line of `Engine.fill_report` that fills it.
 Status bits are set in the kernels with atomic_or where the failure is found: by the
 constitutive law (fe/material.py: inversion, Gent lock-up) and by the engine (inverted mean
 dilatation, non-finite state).  The runner reads them to retry with a smaller step or to say
-why a run stopped.
+why a run stopped; `status_reason` says it in words.
 """
 
 # Energies per unit depth of the strip [J/m]
@@ -31,3 +31,14 @@ STATUS_OK = 0
 STATUS_INVERTED = 1  # an element's J <= 0 at a quadrature point
 STATUS_LOCKUP = 2  # Gent limit reached: I1bar - 3 >= Jm
 STATUS_NONFINITE = 4  # a NaN or inf in positions or velocities
+
+
+def status_reason(status: int) -> str:
+    """The first failure a status word records, in words (for a solver's reason)."""
+    if status & STATUS_NONFINITE:
+        return "the forces are NaN or infinite"
+    if status & STATUS_INVERTED:
+        return "an element inverts (J <= 0)"
+    if status & STATUS_LOCKUP:
+        return "the Gent chain limit is reached"
+    return f"status {status}"

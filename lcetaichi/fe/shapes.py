@@ -18,8 +18,8 @@ from lcetaichi.fe.mesh import StripMesh
 def bessel_j0_j1(a: float) -> tuple[float, float]:
     """J0(a) and J1(a) from Bessel's integrals over one period, (1/2 pi) int cos(a sin t) dt and
     (1/2 pi) int sin(a sin t) sin t dt, by the trapezoid rule: on a periodic analytic integrand
-    its error falls like (a/2)^M / M!, below round-off at M = 32 for |a| < 3.  (scipy.special
-    would cost ~0.05 s of every run's start for the one root below.)"""
+    its error falls like (a/2)^M / M!, below round-off at M = 32 for |a| < 3.  (Importing
+    scipy.special for the one root below would add to every run's start.)"""
     t = np.arange(32) * (2.0 * np.pi / 32)
     s = np.sin(t)
     return float(np.mean(np.cos(a * s))), float(np.mean(np.sin(a * s) * s))
@@ -30,8 +30,8 @@ def mode_amplitude(prestrain: float) -> float:
 
     Newton's method on J0 (J0' = -J1), from the small-angle root 2 sqrt(prestrain): J0 is
     decreasing and concave where it starts (A < 1.84) and its convex tail is short, so the
-    iteration converges monotonically in a few steps.  Not scipy.optimize.brentq:
-    importing scipy.optimize costs ~0.3 s of every run's start."""
+    iteration converges monotonically in a few steps.  Not scipy.optimize.brentq: importing
+    scipy.optimize would add to every run's start (benchmarks/startup.py times the start)."""
     if prestrain <= 0.0:
         return 0.0
     if prestrain >= 1.0:

@@ -7,11 +7,7 @@ of strip b of a batched Engine, which a Simulation drives as it would a whole En
 import numpy as np
 
 from lcetaichi.fe.report import ENERGY_KEYS, REPORT_KEYS
-
-# The node fields Engine.read_nodes / write_nodes move to and from numpy (through its one
-# evaluate kernel), and their widths.
-NODE_POSITION, NODE_VELOCITY, NODE_FORCE, NODE_CIS, NODE_INV_MASS = range(5)
-NODE_WIDTH = (2, 2, 2, 1, 1)
+from lcetaichi.fe.transfer import NodeField
 
 
 class StripAccess:
@@ -21,29 +17,30 @@ class StripAccess:
     material, mass, prescribed."""
 
     # ---- reading and writing this strip's slice of a node field -----------------------
-    def _read(self, which: int) -> np.ndarray:
-        """Node field `which` (NODE_*) of this strip, (N, 2) or (N,), a fresh array."""
-        a = np.empty((self.node_count, NODE_WIDTH[which]))
+    def _read(self, which: NodeField) -> np.ndarray:
+        """Node field `which` of this strip (through the Engine's one evaluate kernel), (N, 2)
+        or (N,), a fresh array."""
+        a = np.empty((self.node_count, which.width))
         self.pool.read_nodes(self.strip_index, which, a)
-        return a if NODE_WIDTH[which] > 1 else a.reshape(-1)
+        return a if which.width > 1 else a.reshape(-1)
 
-    def _write(self, which: int, values) -> None:
+    def _write(self, which: NodeField, values) -> None:
         a = np.ascontiguousarray(np.broadcast_to(np.asarray(values, dtype=np.float64).reshape(
-            self.node_count, -1), (self.node_count, NODE_WIDTH[which])))
+            self.node_count, -1), (self.node_count, which.width)))
         self.pool.write_nodes(self.strip_index, which, a)
 
     def positions(self) -> np.ndarray:
-        return self._read(NODE_POSITION)
+        return self._read(NodeField.POSITION)
 
     def velocities(self) -> np.ndarray:
-        return self._read(NODE_VELOCITY)
+        return self._read(NodeField.VELOCITY)
 
     def cis(self) -> np.ndarray:
-        return self._read(NODE_CIS)
+        return self._read(NodeField.CIS)
 
     def nodal_forces(self) -> np.ndarray:
         """node_f as it stands (no recompute)."""
-        return self._read(NODE_FORCE)
+        return self._read(NodeField.FORCE)
 
     def forces(self) -> np.ndarray:
         self.compute_forces()
@@ -51,15 +48,15 @@ class StripAccess:
 
     def place(self, x) -> None:
         """Positions x, nothing else (velocities and forces stay as they were)."""
-        self._write(NODE_POSITION, x)
+        self._write(NodeField.POSITION, x)
 
     def set_positions(self, x, v=None) -> None:
         """Positions x and velocities v (default zero), and the forces there."""
         if v is None:  # one launch
             self.pool.evaluate_strip(self.strip_index, x, rest=True)
             return
-        self._write(NODE_POSITION, x)
-        self._write(NODE_VELOCITY, v)
+        self._write(NodeField.POSITION, x)
+        self._write(NodeField.VELOCITY, v)
         self.compute_forces()
 
     def evaluate(self, x) -> tuple[np.ndarray, float, int]:
@@ -71,15 +68,15 @@ class StripAccess:
         return f, float(out[0] + out[1]), int(round(out[2]))
 
     def set_cis(self, cis) -> None:
-        self._write(NODE_CIS, np.broadcast_to(np.asarray(cis, dtype=np.float64),
+        self._write(NodeField.CIS, np.broadcast_to(np.asarray(cis, dtype=np.float64),
                                               (self.node_count,)))
 
     def set_state(self, x, v, cis, f, dissipated: float) -> None:
         """Put back a saved state exactly (a checkpoint): forces as saved, not recomputed."""
-        self._write(NODE_POSITION, x)
-        self._write(NODE_VELOCITY, v)
-        self._write(NODE_CIS, cis)
-        self._write(NODE_FORCE, f)
+        self._write(NodeField.POSITION, x)
+        self._write(NodeField.VELOCITY, v)
+        self._write(NodeField.CIS, cis)
+        self._write(NodeField.FORCE, f)
         self.dissipated = dissipated
 
     @property
@@ -96,20 +93,20 @@ class StripAccess:
         inv = 1.0 / self.mass
         inv[nodes] = 0.0
         self.prescribed = nodes
-        self._write(NODE_INV_MASS, inv)
+        self._write(NodeField.INV_MASS, inv)
         if len(nodes):
             x = self.positions()
             v = self.velocities()
             if targets is not None:
                 x[nodes] = targets
             v[nodes] = 0.0
-            self._write(NODE_POSITION, x)
-            self._write(NODE_VELOCITY, v)
+            self._write(NodeField.POSITION, x)
+            self._write(NodeField.VELOCITY, v)
 
     # ---- kernels on this strip ------------------------------------------------------
     def compute_forces(self) -> None:
         """Fill node_f with -dU/dx and the elastic/nematic energies (no dissipation)."""
-        self.pool.forces_kernel(self.strip_index)
+        self.pool.compute_strip_forces(self.strip_index)
 
     def mark_good(self) -> None:
         """Keep the current state: `rewind` returns to it after a blow-up."""

@@ -2,10 +2,11 @@
 
 The same energy as fe/material.py (Gent, isochoric + strain-nematic coupling at each of the 9
 Gauss points, mean-dilatation bulk per element), differentiated twice by hand; the forces that
-Newton balances stay the engine's own (Taichi), and tests/test_tangent.py holds this matrix
-against finite differences of those forces.  Vectorised over elements and points, so one
-tangent costs a few milliseconds at rows 4, against ~60 coloured force evaluations for a
-finite-difference one.
+Newton balances stay the engine's own (Taichi), and tests/test_equilibrium.py holds this matrix
+against finite differences of those forces.  Vectorised over elements and points (the
+kinematics from fe/kinematics.py), so a tangent is a few whole-mesh array operations, where a
+finite-difference one would take a force evaluation per colour of the dofs
+(benchmarks/quasistatic_costs.py times it).
 
 Per point (F 2x2, F_zz = 1, J = det F, I1 = |F|^2 + 1, j = J^(-2/3), Ib = j I1,
 s = 1 - (Ib - 3)/Jm, H = F^-T):
@@ -24,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from lcetaichi.fe.kinematics import ElementKinematics, as_tensor, cofactor, jacobian
 from lcetaichi.fe.material import MaterialParams
 from lcetaichi.fe.mesh import StripMesh
 
@@ -38,8 +40,8 @@ class Tangent:
 
     def __init__(self, mesh: StripMesh, material: MaterialParams, free: np.ndarray):
         self.mesh, self.material = mesh, material
+        self.kinematics = ElementKinematics(mesh)
         self.G = np.asarray(mesh.qp_grad, dtype=np.float64)  # (9 points, 9 nodes, 2)
-        self.N = np.asarray(mesh.qp_shape, dtype=np.float64)  # (9 points, 9 nodes)
         self.w = np.asarray(mesh.qp_weight, dtype=np.float64)
         self.area = float(self.w.sum())
         self.elem = np.asarray(mesh.elem_nodes, dtype=np.int64)
@@ -85,12 +87,12 @@ class Tangent:
         and nodal cis fractions (N,); degree of freedom 2 a + i of node a."""
         mat = self.material
         mu, jm, K, a = mat.shear_modulus, mat.gent_jm, mat.bulk_modulus, mat.coupling
-        xe = np.asarray(x, dtype=np.float64)[self.elem]  # (E, 9, 2)
-        F = np.matmul(xe.transpose(0, 2, 1)[:, None], self.G[None])  # (E, 9, 2, 2): F_ik
-        c = np.asarray(cis, dtype=np.float64)[self.elem] @ self.N.T  # (E, 9)
-        J = F[..., 0, 0] * F[..., 1, 1] - F[..., 0, 1] * F[..., 1, 0]
-        cof = np.stack([np.stack([F[..., 1, 1], -F[..., 1, 0]], -1),
-                        np.stack([-F[..., 0, 1], F[..., 0, 0]], -1)], -2)
+        components = self.kinematics.gradient(x)
+        F = as_tensor(components)  # (E, 9, 2, 2): F_ik
+        c = self.kinematics.at_points(cis)  # (E, 9)
+        J = jacobian(components)
+        cof = as_tensor(cofactor(components))
+        E = len(F)
         Jc = np.maximum(J, 1e-12)
         H = cof / Jc[..., None, None]
         I1 = (F * F).sum(axis=(-2, -1)) + 1.0
@@ -105,7 +107,7 @@ class Tangent:
         HH = Hv[..., self.hh_left] * Hv[..., self.hh_right]
         # A4 = d2 dI dI + d1 ddI + a mu c (n n - I/3), with
         # ddI = -(2/3) dI H - (4/3) j H F + 2 j I + (2/3) j I1 HH, summed in place (the
-        # scalars folded into the smaller factor first: 2.6x faster than the plain sum)
+        # scalars folded into the smaller factor first: fewer passes over the 4 x 4 arrays)
         d1j = d1 * j
         u = np.sqrt(d2)[..., None] * dI
         A4 = u[..., :, None] * u[..., None, :]
@@ -116,15 +118,15 @@ class Tangent:
         A4 += (a * mu * c)[..., None, None] * self.nematic_4
         # element matrices: sum_g w_g B_g^T A_g B_g, B_g[p, q] = dF_p / dx_q (18 dofs q = 2 a + j)
         AB = A4 @ self.B  # (E, 9, 4, 18)
-        Ke = self.wBt @ AB.reshape(len(xe), 36, 18)  # (E, 18, 18)
+        Ke = self.wBt @ AB.reshape(E, 36, 18)  # (E, 18, 18)
         # mean-dilatation bulk: U = A (K/2) (ln Jb)^2 through the element's deformed area
-        cof_w = (cof * self.w[None, :, None, None]).transpose(0, 2, 1, 3).reshape(len(xe), 2, 18)
+        cof_w = (cof * self.w[None, :, None, None]).transpose(0, 2, 1, 3).reshape(E, 2, 18)
         g_area = self.G_flat @ cof_w.transpose(0, 2, 1)  # (E, 9, 2): d area / dx_ai
         Jb = np.maximum((J @ self.w) / self.area, 1e-12)  # int J dA, exact for the bicubic J
         lnJ = np.log(Jb)
         dU = K * lnJ / Jb  # dU/d area  (= A K ln Jb / Jb / A)
         ddU = K * (1.0 - lnJ) / (Jb ** 2 * self.area)  # d2U / d area^2
-        ga = g_area.reshape(len(xe), 18)
+        ga = g_area.reshape(E, 18)
         Ke += (ddU[:, None] * ga)[:, :, None] * ga[:, None, :]
         Ke += dU[:, None, None] * self.area_hessian
         return Ke

@@ -27,7 +27,7 @@ kept.
 Two ways to get the intensity at the nodes from a configuration:
   `compute_beer`   given n_t at the nodes, exp(-int n_t ds / d) with n_t linear in each
                    sub-triangle (exact integral).  The time-resolved path
-                   (run.drivers.LightDriver).
+                   (sim/drivers.py, LightDriver).
   `compute_steady` the exact steady Corbett-Warner march: n_t = 1 / (1 + I/I_s) is taken from
                    the local intensity, not from the nodes, and each crossing segment is
                    integrated in closed form,  ln I + I/I_s  drops by ds / d  (all-trans
@@ -36,7 +36,7 @@ Two ways to get the intensity at the nodes from a configuration:
                    `rays.steady_segment`).  Along a ray through material of one kind the result
                    depends only on the total path length below the node, so no sorting is
                    needed; a ray through both kinds is marched in height order.  The quasi-static steady solver
-                   (run.steady.solve_steady).
+                   (sim/steady.py, solve_steady).
 
 Isomerization (eq. 3):  dn_t/dt = -Gamma I n_t + (1 - n_t)/tau,  I_s = 1 / (Gamma tau).
 For a step of constant I it is solved exactly,
@@ -127,7 +127,7 @@ class LightModel:
         self._alloc_bins(4 * self.tri_count + 64)
         # every host transfer goes through transfer_kernel: a field's from_numpy / fill and a
         # 0-D field's first write from Python are kernels of their own, each compiled and
-        # loaded in every process (~0.2 s together for a lit run; benchmarks/kernel_costs.py)
+        # loaded in every process (benchmarks/kernel_costs.py lists the kernels of a run)
         load = np.concatenate([tri.reshape(-1), mesh.node_X.reshape(-1), [self.edge_width]])
         self.transfer_kernel(np.asarray(load, dtype=np.float64), LIGHT_LOAD)
         self._set_masks(None, None, LIGHT_LAB | LIGHT_MATERIAL)  # fresh fields: intensity 0
