@@ -4,7 +4,11 @@ Runs, through the CLI only (so the same script drives any layout of the package)
   - every shipped scene at the explicit-draft preset, each stage cut to --stage-s seconds (render off);
   - the headline scene at the full explicit-draft preset (it snaps);
   - a batched sweep: three aperture widths as one batch (--batch 3);
-  - a run killed with SIGKILL mid-way through its second stage and resumed.
+  - a run killed with SIGKILL mid-way through its second stage and resumed;
+and the same for the quasi-static solver (the draft preset): every shipped scene cut short
+("qs-scenes"), the headline in full with implicit and with explicit snaps ("qs-headline",
+"qs-headline-explicit-snap"), a batch ("qs-batch"), and the headline killed with SIGKILL after
+its first checkpoint in the lit stage and resumed ("qs-resume").
 and writes OUT/manifest.json: a SHA-256 of every array of every trajectory.npz, and each
 summary.json without its wall-clock and version fields.
 
@@ -104,11 +108,13 @@ def run_with_sets(path: Path, out: Path, sets: list[str], extra: tuple[str, ...]
     return fingerprint(out)
 
 
-def resumed_run(work: Path) -> dict:
-    scene = work / "identity-resume.toml"
-    scene.write_text(RESUME_SCENE)
-    killed = work / "resume-killed"
-    proc = lcetaichi("run", str(scene), "--out", str(killed), "--force", wait=False)
+def resumed_run(work: Path, scene: Path | None = None, extra: tuple[str, ...] = (),
+                name: str = "resume-killed") -> dict:
+    if scene is None:
+        scene = work / "identity-resume.toml"
+        scene.write_text(RESUME_SCENE)
+    killed = work / name
+    proc = lcetaichi("run", str(scene), "--out", str(killed), "--force", *extra, wait=False)
     ckpt = killed / "checkpoint.npz"
     deadline = time.time() + 600
     while time.time() < deadline and proc.poll() is None:
@@ -124,15 +130,15 @@ def resumed_run(work: Path) -> dict:
         raise SystemExit("the resume run finished before it could be killed")
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    lcetaichi("run", str(scene), "--resume", str(killed))
+    lcetaichi("run", str(scene), "--resume", str(killed), *extra)
     return fingerprint(killed)
 
 
-def batched_sweep(work: Path, stage_s: float) -> dict:
-    out = work / "batch"
+def batched_sweep(work: Path, stage_s: float, name: str = "batch", extra: tuple[str, ...] = ()) -> dict:
+    out = work / name
     args = ["sweep", str(ROOT / "scenes" / "sweep-aperture.toml"), "--out", str(out), "--force",
             "--grid", "stages.1.intensity_mW_cm2=45", "--grid", "stages.1.width_um=200,300,500",
-            "--batch", "3", "--workers", "1", "--quiet"]
+            "--batch", "3", "--workers", "1", "--quiet", *extra]
     for s in short_sets(HEADLINE, stage_s):
         args += ["--set", s]
     lcetaichi(*args)
@@ -155,6 +161,25 @@ def record(out: Path, stage_s: float, only: set[str] | None = None) -> None:
         manifest["batch"] = batched_sweep(out, stage_s)
     if wanted("resume"):
         manifest["resume"] = resumed_run(out)
+    qs = ("--preset", "draft")
+    if wanted("qs-scenes"):
+        manifest["qs-scenes"] = {path.stem: run_with_sets(path, out / "qs-scenes" / path.stem,
+                                                          short_sets(path, stage_s), qs)
+                                 for path in SCENES}
+    if wanted("qs-headline"):
+        manifest["qs-headline"] = run_with_sets(HEADLINE, out / "qs-headline", ["output.render=false"], qs)
+    if wanted("qs-headline-explicit-snap"):
+        manifest["qs-headline-explicit-snap"] = run_with_sets(
+            HEADLINE, out / "qs-headline-explicit-snap",
+            ["output.render=false", "dynamics.snap_integrator=explicit"], qs)
+    if wanted("qs-batch"):
+        manifest["qs-batch"] = batched_sweep(out, stage_s, "qs-batch",
+                                             ("--set", "dynamics.solver=quasistatic",
+                                              "--set", "dynamics.bulk_scaling=1"))
+    if wanted("qs-resume"):
+        manifest["qs-resume"] = resumed_run(out, HEADLINE, (*qs, "--set", "output.render=false",
+                                                            "--set", "output.checkpoint_steps=25"),
+                                            "qs-resume-killed")
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True))
     print(f"wrote {out / 'manifest.json'}", file=sys.stderr)
 
@@ -197,7 +222,9 @@ def compare(before: Path, after: Path, ignore: set[str] = frozenset()) -> int:
                   json.loads((after / "manifest.json").read_text()))
     a, b = dropped(a, ignore), dropped(b, ignore)
     diff = differences(a, b)
-    runs = len(a["scenes"]) + ("headline" in a) + len(a.get("batch", {})) + ("resume" in a)
+    runs = (len(a["scenes"]) + len(a.get("qs-scenes", {})) + len(a.get("batch", {}))
+            + len(a.get("qs-batch", {})) + sum(k in a for k in ("headline", "resume", "qs-headline",
+                                                                "qs-headline-explicit-snap", "qs-resume")))
     if diff:
         print(f"{len(diff)} differences over {runs} runs:\n" + "\n".join(diff[:60]))
         return 1
@@ -214,7 +241,8 @@ def main() -> int:
     ap.add_argument("--ignore", default="",
                     help="--compare: comma-separated array names or summary fields a change was "
                          "meant to alter (e.g. snap_x,snap_time for a new snapshot rule)")
-    ap.add_argument("--only", help="comma-separated scene stems and/or headline,batch,resume "
+    ap.add_argument("--only", help="comma-separated scene stems and/or headline, batch, resume, "
+                                   "qs-scenes, qs-headline, qs-headline-explicit-snap, qs-batch, qs-resume "
                                    "(default: all; --compare then checks what both recorded)")
     args = ap.parse_args()
     if args.compare:

@@ -9,7 +9,7 @@
 prints nothing and imports neither Taichi nor matplotlib.
 """
 
-__version__ = "0.1.0"
+from lcetaichi.version import __version__
 
 __all__ = ["run", "load_run", "Run", "__version__"]
 

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from lcetaichi import __version__
+from lcetaichi.version import __version__
 from lcetaichi.args import PRESET_HELP, OneLineParser, one_line
 from lcetaichi.errors import LceError
 
@@ -28,11 +28,12 @@ EXTRA_COMMANDS: list[str] = ["lcetaichi.sim.freestrip", "lcetaichi.analytic.cli"
                              "lcetaichi.tools.bench"]
 
 EXIT_ERROR = 2
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = 130  # 128 + SIGINT; a run stopped by SIGTERM exits 143
 
 
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt(f"terminated by {signal.Signals(signum).name}")
+def _exit_code(stop: KeyboardInterrupt) -> int:
+    """128 + the signal that stopped the command (SIGINT for a plain KeyboardInterrupt)."""
+    return 128 + int(getattr(stop, "signum", signal.SIGINT))
 
 
 def _resume_command(args: argparse.Namespace, out_dir: Path, resume: bool) -> str:
@@ -49,19 +50,28 @@ def _resume_command(args: argparse.Namespace, out_dir: Path, resume: bool) -> st
 
 
 def _interrupted(args: argparse.Namespace, scene, out_dir: Path, stop: KeyboardInterrupt) -> None:
-    """The line an interrupted run ends with: where it stopped and how to go on."""
+    """The line an interrupted run ends with (if stderr can still take it)."""
+    try:
+        _interrupted_line(args, scene, out_dir, stop)
+    except OSError:  # stderr closed (a pipe into `head`): the exit status still says it
+        pass
+
+
+def _interrupted_line(args: argparse.Namespace, scene, out_dir: Path, stop: KeyboardInterrupt) -> None:
+    """Where the run stopped and how to go on."""
     t = getattr(stop, "time_s", None)
     if t is None:  # stopped before the stages began (or while the results were being written)
         return
     ckpt = getattr(stop, "checkpoint_s", None)
+    frames = "" if not scene.output.render else f"; draw its frames with `lcetaichi render {out_dir}`"
     if ckpt is None:
-        print(f"{scene.name}: interrupted at t = {t:.4g} s, before its first checkpoint "
-              f"(output.checkpoint_steps); start it again with `{_resume_command(args, out_dir, False)}`",
-              file=sys.stderr)
+        print(f"{scene.name}: interrupted at t = {t:.4g} s with no checkpoint "
+              f"(output.checkpoint_steps = 0); start it again with "
+              f"`{_resume_command(args, out_dir, False)}`{frames}", file=sys.stderr)
         return
     print(f"{scene.name}: interrupted at t = {t:.4g} s; continue with "
-          f"`{_resume_command(args, out_dir, True)}` (from its checkpoint at t = {ckpt:.4g} s)",
-          file=sys.stderr)
+          f"`{_resume_command(args, out_dir, True)}` (from its checkpoint at t = {ckpt:.4g} s)"
+          f"{frames}", file=sys.stderr)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -75,24 +85,33 @@ def _cmd_run(args: argparse.Namespace) -> int:
                          f"continues in its own folder")
     out_dir = Path(args.resume or args.out or Path("runs") / scene.name)
 
-    from lcetaichi.sim.runner import run_scene
-
-    # SIGTERM (kill, a scheduler's time limit) ends the run as Ctrl-C does: summary, trajectory
-    # and checkpoint written.  Only the main thread may install a handler.
+    # SIGTERM (kill, a scheduler's time limit) ends the run as Ctrl-C does: run_scene turns
+    # both into a stop at the solver's next safe point (summary, trajectory and a checkpoint
+    # of that state written); before it starts, SIGTERM stops the command at once.
     try:
-        old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
-    except ValueError:
+        old_term = signal.signal(signal.SIGTERM, _terminated)
+    except ValueError:  # not the main thread
         old_term = None
     try:
+        from lcetaichi.sim.runner import run_scene
         run_scene(scene, out_dir, arch=args.arch, force=args.force, resume=bool(args.resume),
-                  quiet=args.quiet, preset=args.preset, command=getattr(args, "command_line", None))
+                  quiet=args.quiet, preset=args.preset, command=getattr(args, "command_line", None),
+                  render_interrupted=args.render_interrupted)
     except KeyboardInterrupt as stop:
         _interrupted(args, scene, out_dir, stop)
-        return EXIT_INTERRUPTED
+        return _exit_code(stop)
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
     return 0
+
+
+class _Terminated(KeyboardInterrupt):
+    signum = signal.SIGTERM
+
+
+def _terminated(signum, frame):
+    raise _Terminated("terminated by SIGTERM")
 
 
 def _register_run(subparsers: argparse._SubParsersAction) -> None:
@@ -110,6 +129,10 @@ def _register_run(subparsers: argparse._SubParsersAction) -> None:
                         "the files an earlier run wrote there are removed first")
     p.add_argument("--resume", metavar="DIR",
                    help="continue the killed run in DIR from its checkpoint (same scene and --set)")
+    p.add_argument("--render-interrupted", action="store_true",
+                   help="draw the frames and the GIF of a run stopped by Ctrl-C or SIGTERM too "
+                        "(by default an interrupted run stops within a second, frames undrawn: "
+                        "`lcetaichi render DIR` draws them later)")
     p.add_argument("--quiet", action="store_true",
                    help="print nothing while the run goes and no result line (errors, and the "
                         "line of an interrupted run, are still printed)")
@@ -154,8 +177,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.command_line = ["lcetaichi", *argv]
     try:
         code = args.func(args)
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as stop:
+        return _exit_code(stop)
     except (LceError, FileNotFoundError) as e:
         print(f"lcetaichi: error: {one_line(e)}", file=sys.stderr)
         return EXIT_ERROR

@@ -248,3 +248,103 @@ def test_no_module_or_function_too_long():
                     bad.append(f"  {rel}:{node.lineno} {node.name}: {length} lines "
                                f"(function limit {MAX_FUNCTION_LINES})")
     assert not bad, "too long:\n" + "\n".join(bad)
+
+
+# --------------------------------------------------------------------------------------------
+# Seams (issue #22): private names stay in their module; tests tune solvers by their options
+
+TESTS = PACKAGE.parent / "tests"
+# The solver modules: a test sets their tuning through their options, never by patching them.
+SOLVER_MODULES = ("lcetaichi.sim.quasistatic", "lcetaichi.sim.explicit", "lcetaichi.sim.stages",
+                  "lcetaichi.sim.solver", "lcetaichi.sim.chunks", "lcetaichi.fe.equilibrium",
+                  "lcetaichi.fe.implicit", "lcetaichi.fe.newton")
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
+
+
+def _module_names(tree: ast.AST) -> dict[str, str]:
+    """Local name -> the lcetaichi module (or module.attribute) it was imported as."""
+    out = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("lcetaichi"):
+                    out[a.asname or a.name.split(".")[0]] = a.name if a.asname else a.name.split(".")[0]
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("lcetaichi"):
+            for a in node.names:
+                out[a.asname or a.name] = f"{node.module}.{a.name}"
+    return out
+
+
+def private_uses(source: str, module: str) -> list[str]:
+    """Where `source` (the module `module`) imports or reads another module's private names."""
+    tree = ast.parse(source)
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            target = _absolute(module, node) if node.level else (node.module or "")
+            if target.startswith("lcetaichi") and target != module:
+                found += [f"{node.lineno}: from {target} import {a.name}" for a in node.names
+                          if _private(a.name)]
+    names = _module_names(tree)
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                and node.value.id in names and _private(node.attr)):
+            found.append(f"{node.lineno}: {node.value.id}.{node.attr} ({names[node.value.id]})")
+    return found
+
+
+def test_no_module_imports_another_modules_private_names():
+    bad = [f"  {path.relative_to(PACKAGE.parent)}:{hit}" for name, path in modules().items()
+           for hit in private_uses(path.read_text(encoding="utf-8"), name)]
+    assert not bad, "private names used outside their module:\n" + "\n".join(bad)
+
+
+def solver_patches(source: str) -> list[str]:
+    """Where a test replaces a solver module's constant or private function (monkeypatch.setattr
+    or an assignment), or any of a solver module's attributes by its dotted name."""
+    tree = ast.parse(source)
+    names = _module_names(tree)
+
+    def solver(name: str) -> bool:
+        return any(name == m or name.startswith(m + ".") for m in SOLVER_MODULES)
+
+    found = []
+    for node in ast.walk(tree):
+        target = attr = None
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                and node.func.attr in ("setattr", "delattr") and node.args):
+            first = node.args[0]
+            if isinstance(first, ast.Constant) and isinstance(first.value, str) and solver(first.value):
+                found.append(f"{node.lineno}: monkeypatch of {first.value}")
+                continue
+            if isinstance(first, ast.Name) and len(node.args) > 1 and isinstance(node.args[1], ast.Constant):
+                target, attr = first.id, str(node.args[1].value)
+        elif isinstance(node, ast.Assign):
+            for t in node.targets:
+                if isinstance(t, ast.Attribute) and isinstance(t.value, ast.Name):
+                    target, attr = t.value.id, t.attr
+        if target in names and solver(names[target]) and (attr.isupper() or _private(attr)):
+            found.append(f"{node.lineno}: {names[target]}.{attr} replaced")
+    return found
+
+
+def test_the_seam_checks_catch_what_they_should():
+    patched = ("from lcetaichi.sim import quasistatic\nfrom lcetaichi.fe import equilibrium as eq\n"
+               "def test(monkeypatch):\n    monkeypatch.setattr(quasistatic, 'MAX_PROBES', 0)\n"
+               "    monkeypatch.setattr(eq, '_line_search', None)\n    eq.NEAR_MOVE = 1\n"
+               "    monkeypatch.setattr('lcetaichi.sim.stages.SOLVERS', {})\n"
+               "    monkeypatch.setattr(quasistatic, 'QuasiStaticOptions', None)\n")
+    assert len(solver_patches(patched)) == 4  # not the public class
+    private = ("from lcetaichi.io.output import _json_safe\nfrom lcetaichi.io import output\n"
+               "from . import _own\nx = output._json_safe(1) + output.json_safe(2)\n")
+    assert len(private_uses(private, "lcetaichi.io.bands")) == 3
+
+
+def test_no_test_patches_a_solver_module():
+    bad = [f"  tests/{path.name}:{hit}" for path in sorted(TESTS.glob("*.py"))
+           for hit in solver_patches(path.read_text(encoding="utf-8"))]
+    assert not bad, ("tests that patch a solver module (set its options instead: "
+                     "QuasiStaticOptions, scene keys):\n" + "\n".join(bad))

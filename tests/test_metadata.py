@@ -32,7 +32,10 @@ def test_citation_matches_pyproject():
     cff, project = _citation(), _project()
     assert cff["cff-version"] == "1.2.0"
     assert cff["title"] == project["name"]
-    assert cff["version"] == project["version"], "bump CITATION.cff with the package version"
+    # the version lives in lcetaichi/version.py alone; pyproject.toml reads it from there
+    assert project["dynamic"] == ["version"] and "version" not in project
+    from lcetaichi.version import __version__
+    assert cff["version"] == __version__, "bump CITATION.cff with the package version"
     assert cff["abstract"] == project["description"]
     assert cff["license"] == project["license"]
     assert cff["authors"] and cff["message"]

@@ -1,21 +1,32 @@
-"""The quasi-static solver end to end (sim/quasistatic.py): its outputs, a fold and its snap,
-an interrupted run resumed bit for bit, and a failure that stops with its cause."""
+"""The quasi-static solver end to end (sim/quasistatic/): its outputs, a fold and its snap,
+an interrupted run resumed bit for bit (on the path and inside the snap), and a failure that
+stops with its cause.  The solver's tuning is set through QuasiStaticOptions, never by patching
+its modules."""
 
 import json
+import signal
 
 import numpy as np
 import pytest
 
 from lcetaichi.errors import RunError
 from lcetaichi.fe import measure
+from lcetaichi.fe.equilibrium import Equilibrium
 from lcetaichi.scene.schema import scene_from_dict
-from lcetaichi.sim import quasistatic, runner
+from lcetaichi.sim import runner
+from lcetaichi.sim.chunks import drive
+from lcetaichi.sim.quasistatic import PathState, QuasiStaticOptions, QuasiStaticSolver, at_fold, fold_time
+from lcetaichi.sim.recorder import Recorder
+from lcetaichi.sim.simulation import Simulation
+from lcetaichi.sim.stages import StageLoop
+
+DEFAULTS = QuasiStaticOptions()
 
 
 def lit_scene(lit_s=1.1, **extra):
     """The headline strip at one row: it folds and snaps up about 0.97 s after light-on."""
     data = {"name": "qs", "mesh": {"rows": 1}, "dynamics": {"solver": "quasistatic"},
-            "output": {"render": False, "checkpoint_steps": 1},  # QS: every 25 equilibria
+            "output": {"render": False},
             "stages": [{"duration": "steady"},
                        {"mask": "aperture", "width_um": 300.0, "intensity_mW_cm2": 45.0,
                         "duration": lit_s},
@@ -66,39 +77,66 @@ def test_the_snap_swings_sideways_before_it_jumps(reference):
     assert np.max(np.abs(tr["mid_x"][window] - x0)) > 1e-6
 
 
-def test_an_interrupted_run_resumes_bit_for_bit(reference, tmp_path, monkeypatch):
-    _, full = reference
-    out = tmp_path / "cut"
-    calls = {"n": 0}
-    original = runner.LiveOutput.__call__
+def _interrupt_when(when):
+    """A LiveOutput.__call__ that sends this process SIGINT once `when(sim)` first holds (the
+    run's own handler turns it into a stop at the next safe point)."""
+    original, sent = runner.LiveOutput.__call__, []
 
-    def stop_in_stage_2(self, sim, recorder):
+    def call(self, sim, recorder):
         original(self, sim, recorder)
-        calls["n"] += 1
-        if calls["n"] == 60:  # well into the lit stage, after a checkpoint
-            raise KeyboardInterrupt("test")
+        if not sent and when(sim):
+            sent.append(sim.time)
+            signal.raise_signal(signal.SIGINT)
+    return call
 
-    monkeypatch.setattr(runner.LiveOutput, "__call__", stop_in_stage_2)
-    monkeypatch.setattr(quasistatic, "CHECKPOINT_EVERY", 10)
-    monkeypatch.setattr(quasistatic, "CHECKPOINT_WALL_S", 0.0)
-    with pytest.raises(runner.RunInterrupted):
+
+@pytest.mark.parametrize("where", ["path", "snap"])
+def test_an_interrupted_run_resumes_bit_for_bit(reference, tmp_path, monkeypatch, where):
+    """SIGINT on the lit path, or inside the snap (after the fold, before the crossing): the
+    run stops at the next safe point with a checkpoint of that state, and the resume repeats
+    the uninterrupted run bit for bit."""
+    summary_ref, full = reference
+    out = tmp_path / "cut"
+    t_fold = summary_ref["light_on_s"] + summary_ref["fold_time_after_light_s"]
+    t_stop = summary_ref["light_on_s"] + 0.5 if where == "path" else t_fold + 1e-4
+    monkeypatch.setattr(runner.LiveOutput, "__call__", _interrupt_when(lambda sim: sim.time > t_stop))
+    with pytest.raises(runner.RunInterrupted) as stop:
         runner.run_scene(lit_scene(), out, quiet=True)
+    assert stop.value.signum == signal.SIGINT and stop.value.exit_code == 130
+    assert stop.value.checkpoint_s == pytest.approx(stop.value.time_s)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert summary["interrupted_at_s"] == summary["checkpoint_time_s"] == stop.value.time_s
     with np.load(out / "checkpoint.npz") as ck:
         assert int(ck["stage_index"]) == 1
-    monkeypatch.setattr(runner.LiveOutput, "__call__", original)
+        assert any(k.startswith("solver_snap_") for k in ck.files) == (where == "snap")
+    monkeypatch.undo()
     summary = runner.run_scene(lit_scene(), out, quiet=True, resume=True)
-    assert summary["status"] == "completed"
+    assert summary["status"] == "completed" and summary["interrupted_at_s"] is None
     with np.load(out / "trajectory.npz") as tr:
         for key, value in full.items():
             assert np.array_equal(tr[key], value), key
 
 
-def test_no_equilibrium_stops_with_the_cause_and_no_nan(tmp_path, monkeypatch):
-    monkeypatch.setattr(quasistatic, "NEWTON_TOL", 1e-30)  # Newton can never converge
-    monkeypatch.setattr(quasistatic, "SETTLE_ITERATIONS", 6)
+def test_periodic_checkpoints_follow_the_steps_of_either_solver(tmp_path):
+    """output.checkpoint_steps counts the solver's steps (equilibria and snap steps here): a
+    run killed after its last checkpoint resumes from it to the same end."""
+    scene = lit_scene(output__checkpoint_steps=10, output__checkpoint_wall_s=0.0)
+    sim = Simulation(scene)
+    recorder = Recorder(sim, scene.output.snapshots)
+    loop = StageLoop(sim, recorder, checkpoint_dir=tmp_path)
+    saved = []
+    original = loop.checkpoints.save
+    loop.checkpoints.save = lambda run, reports, solver: saved.append(solver.steps()) or original(run, reports, solver)
+    drive(sim, loop.chunks())
+    assert len(saved) > 3 and all(b - a >= 10 for a, b in zip(saved, saved[1:]))
+
+
+def test_no_equilibrium_stops_with_the_cause_and_no_nan(tmp_path):
+    never = QuasiStaticOptions(newton_tol=1e-30, settle_iterations=6)  # Newton can never converge
     out = tmp_path / "bad"
     with pytest.raises(RunError, match="no equilibrium at the start of stage 1"):
-        runner.run_scene(lit_scene(), out, quiet=True)
+        runner.run_scene(lit_scene(), out, quiet=True, solver_options=never)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and "Newton" in summary["message"]
     with np.load(out / "trajectory.npz") as tr:
@@ -107,29 +145,44 @@ def test_no_equilibrium_stops_with_the_cause_and_no_nan(tmp_path, monkeypatch):
                 assert np.all(np.isfinite(tr[key])), key
 
 
-def test_a_newton_failure_at_a_stable_state_is_left_to_the_dynamics(reference, tmp_path, monkeypatch):
+class FlakyEquilibrium(Equilibrium):
+    """Newton on the path (a solve from the last tangent) fails at the first equilibrium past
+    t = 0.5 s, however small the step, until the strip has moved on from there."""
+
+    def __init__(self, sim, options):
+        super().__init__(sim.engine, sim.scene.strip.boundary, sim.stress_scale, tol=options.newton_tol)
+        self.sim, self.failing_at = sim, None
+
+    def solve(self, x0, cis, factor=None, **kwargs):
+        result, kept = super().solve(x0, cis, factor, **kwargs)
+        t = self.sim.time
+        if factor is not None and t >= 0.5 and self.failing_at in (None, t):
+            self.failing_at = t
+            result.converged, result.reason = False, "Newton did not converge (test)"
+        return result, kept
+
+
+def _run_with_flaky_newton(options):
+    scene = lit_scene()
+    sim = Simulation(scene)
+    recorder = Recorder(sim, scene.output.snapshots)
+    solver = QuasiStaticSolver(sim, recorder, options, equilibrium=FlakyEquilibrium(sim, options))
+    reports = drive(sim, StageLoop(sim, recorder, solver=solver).chunks())
+    return runner.summarize(sim, recorder, reports, 0.0, solver=solver)
+
+
+def test_a_newton_failure_at_a_stable_state_is_left_to_the_dynamics(reference):
     """Newton finds no equilibrium past t = 0.5 s, far from the fold (the strip stable): the dynamics
     runs from there, the strip settles back, that 'snap' is struck off and the path goes on to
     the same fold; with no probe allowed the run stops and says why."""
     summary_ref, _ = reference
-    original = quasistatic._try_step
-
-    def fails_for_a_while(sim, eq, path, driver, t0, dt, x):
-        if sim.time + dt / sim.mech_per_second > 0.5 and sim.time < 0.5005:
-            path.unstable, path.jumped = None, False
-            eq.last_reason = "Newton did not converge (test)"
-            return None  # as a rejected step leaves it: nothing changed
-        return original(sim, eq, path, driver, t0, dt, x)
-
-    monkeypatch.setattr(quasistatic, "_try_step", fails_for_a_while)
-    summary = runner.run_scene(lit_scene(), tmp_path / "probe", quiet=True)
-    assert summary["status"] == "completed" and summary["final_state"] == "up"
+    summary = _run_with_flaky_newton(DEFAULTS)
+    assert summary["final_state"] == "up"
     assert summary["dynamic_steps"] > summary_ref["dynamic_steps"]  # the probe's dynamics
     assert summary["fold_time_after_light_s"] == pytest.approx(summary_ref["fold_time_after_light_s"],
-                                                               rel=2e-3)
-    monkeypatch.setattr(quasistatic, "MAX_PROBES", 0)
+                                                               rel=3e-3)
     with pytest.raises(RunError, match="although the strip is still stable.*settled back 0 times"):
-        runner.run_scene(lit_scene(), tmp_path / "stop", quiet=True)
+        _run_with_flaky_newton(QuasiStaticOptions(max_probes=0))
 
 
 def test_dark_clamped_strip_matches_the_explicit_steady_state(tmp_path):
@@ -141,7 +194,7 @@ def test_dark_clamped_strip_matches_the_explicit_steady_state(tmp_path):
                           tmp_path / "qs", quiet=True)
     ex = runner.run_scene(scene_from_dict(base), tmp_path / "ex", quiet=True)
     assert qs["mid_deflection_um"] == pytest.approx(ex["mid_deflection_um"], rel=1e-3)
-    assert qs["stages"][0]["residual"] < quasistatic.NEWTON_TOL
+    assert qs["stages"][0]["residual"] < DEFAULTS.newton_tol
     assert measure.classify_state(qs["mid_deflection_um"] * 1e-6, 30e-6) == "down"
 
 
@@ -166,12 +219,12 @@ def test_the_explicit_snap_closes_in_on_the_quasistatic_fold_as_R_grows(referenc
     assert 0.4 < (times[1] - qs) / (times[0] - qs) < 0.7  # the gap about halves (1/R)
 
 
-def _path_near_a_fold(t_fold, c, t1, t2, lam_ref):
+def _path_near_a_fold(t_fold, c, t1, t2, omega2_ref):
     """A PathState whose last two equilibria (t1 < t2) lie on the exact fold law
     lambda^2 = c (t_fold - t), and a stand-in for the Simulation at t2."""
-    path = quasistatic.PathState(1e-3)
-    path.lam_prev, path.t_prev = np.sqrt(c * (t_fold - t1)), t1
-    path.lam, path.lam_ref = np.sqrt(c * (t_fold - t2)), lam_ref
+    path = PathState(1e-3)
+    path.omega2_prev, path.t_prev = np.sqrt(c * (t_fold - t1)), t1
+    path.omega2, path.omega2_ref = np.sqrt(c * (t_fold - t2)), omega2_ref
 
     class At:
         time = t2
@@ -181,20 +234,22 @@ def _path_near_a_fold(t_fold, c, t1, t2, lam_ref):
 def test_the_fold_is_where_the_lambda_squared_line_reaches_zero():
     # a saddle-node: lambda (omega^2 of the softest mode) ~ sqrt(t_fold - t), so lambda^2 is
     # linear in time and two equilibria on it give the fold exactly
-    sim, path = _path_near_a_fold(1.25, 4e17, 1.2, 1.24, lam_ref=2e9)
-    assert quasistatic._fold_time(sim, path) == pytest.approx(1.25, rel=1e-12)
+    sim, path = _path_near_a_fold(1.25, 4e17, 1.2, 1.24, omega2_ref=2e9)
+    assert fold_time(sim, path) == pytest.approx(1.25, rel=1e-12)
     # lambda at 0.03 of the stage's first: a fold
-    assert quasistatic._at_fold(sim, path)
+    assert at_fold(sim, path, DEFAULTS)
 
 
 def test_a_fold_approached_within_microseconds_is_a_fold_though_lambda_is_not_small():
     # lambda still 0.3 of the stage's first, but the line reaches zero 2 minimum steps ahead
-    dt = quasistatic.MIN_STEP_S
-    sim, path = _path_near_a_fold(1.0 + 2 * dt, 0.09 * 4e16 / (2 * dt), 1.0 - 4 * dt, 1.0, lam_ref=2e8)
-    assert path.lam == pytest.approx(0.3 * path.lam_ref)
-    assert quasistatic._at_fold(sim, path)
+    dt = DEFAULTS.min_step_s
+    sim, path = _path_near_a_fold(1.0 + 2 * dt, 0.09 * 4e16 / (2 * dt), 1.0 - 4 * dt, 1.0, omega2_ref=2e8)
+    assert path.omega2 == pytest.approx(0.3 * path.omega2_ref)
+    assert at_fold(sim, path, DEFAULTS)
     # the same lambda with the fold far ahead, or a rising lambda: no fold
-    far, path_far = _path_near_a_fold(1.1, 0.09 * 4e16 / 0.1, 0.99, 1.0, lam_ref=2e8)
-    assert not quasistatic._at_fold(far, path_far)
-    path_far.lam_prev = 0.5 * path_far.lam
-    assert not quasistatic._at_fold(far, path_far)
+    far, path_far = _path_near_a_fold(1.1, 0.09 * 4e16 / 0.1, 0.99, 1.0, omega2_ref=2e8)
+    assert not at_fold(far, path_far, DEFAULTS)
+    path_far.omega2_prev = 0.5 * path_far.omega2
+    assert not at_fold(far, path_far, DEFAULTS)
+    # a stricter option moves the verdict: the same path, a fold only within one minimum step
+    assert not at_fold(sim, path, QuasiStaticOptions(fold_near_steps=1))

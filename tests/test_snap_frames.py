@@ -19,8 +19,7 @@ from lcetaichi.io.transit import (MIN_TRANSIT_FRAMES, TRANSIT_FRACTION, in_trans
 from lcetaichi.sim.recorder import SNAP_POST_RADIANS, SNAP_PRE_RADIANS, Recorder
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(Path(__file__).parent))
-from test_render import make_run  # noqa: E402  (a synthetic run folder)
+from test_render import make_run  # noqa: E402  (a synthetic run folder; pytest puts tests/ on the path)
 
 
 # ---- the recorder -------------------------------------------------------------------------

@@ -149,23 +149,25 @@ def test_a_signal_leaves_an_interrupted_summary_and_a_resume_hint(tmp_path, sign
     assert proc.poll() is None, "the run ended before the signal"
     proc.send_signal(signum)
     code, err = finish(proc, timeout=120)
-    assert code == 130, err
+    assert code == 128 + signum, err  # 130 for SIGINT, 143 for SIGTERM
     assert "Traceback" not in err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted"
-    assert summary["message"] == ("terminated by SIGTERM" if signum == signal.SIGTERM
-                                  else "interrupted by the user (Ctrl-C)")
+    assert summary["message"] == f"interrupted by {signal.Signals(signum).name}"
     traj = np.load(out / "trajectory.npz")
     assert len(traj["time"]) > 1 and np.all(np.isfinite(traj["snap_x"]))
     # no result line: the last line says where it stopped and how to go on
     assert " steps in " not in err
     last = err.splitlines()[-1]
-    hint = re.fullmatch(r"term-long: interrupted at t = (\S+) s; continue with `(.+)` "
-                        r"\(from its checkpoint at t = (\S+) s\)", last)
+    hint = re.fullmatch(r"term-long: interrupted at t = (\S+) s; continue with `(.+?)` "
+                        r"\(from its checkpoint at t = (\S+) s\)(; draw its frames with `lcetaichi "
+                        r"render (.+)`)?", last)
     assert hint, last
     t_stop, command, t_ckpt = float(hint.group(1)), shlex.split(hint.group(2)), float(hint.group(3))
     assert command == ["lcetaichi", "run", str(scene), *sets, "--resume", str(out)]
-    assert 0 < t_ckpt <= t_stop < 20.5
+    # the checkpoint is of the state at the stop itself
+    assert 0 < t_ckpt == t_stop < 20.5
+    assert summary["interrupted_at_s"] == summary["checkpoint_time_s"] == pytest.approx(t_stop, rel=1e-3)
     # the hint's command is one that resumes: its scene matches the checkpoint
     from lcetaichi.sim import checkpoint
     state = checkpoint.load(out, load_scene(command[2], [command[4]]))

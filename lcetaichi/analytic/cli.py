@@ -163,7 +163,7 @@ def _cmd_phase(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_threshold(args: argparse.Namespace) -> int:
+def cmd_threshold(args: argparse.Namespace) -> int:
     from lcetaichi.io.output import write_columns_csv, write_json
     from lcetaichi.analytic.plots import plot_branch
     from lcetaichi.analytic.reports import threshold_report
@@ -327,7 +327,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="first value of the parameter (default 0 mW/cm² or 20 µm)")
     p.add_argument("--end", type=number_type(), default=None,
                    help="last value of the parameter (default 150 mW/cm² or 900 µm)")
-    p.set_defaults(func=_cmd_threshold)
+    p.set_defaults(func=cmd_threshold)
 
     p = sub.add_parser("laminate", help="laminate estimate of the free-strip curves")
     p.add_argument("--thickness-um", type=_POSITIVE_UM, default=30.0,

@@ -76,20 +76,12 @@ class GeneralizedAlpha:
         self.iterations = 0  # Newton iterations of the converged steps
         self.factorisations = 0  # matrices factorised, every step
         self._kept: tuple[Factor, float] | None = None  # the last converged step's matrix, coef
-        self.reason = ""  # why the last `step` failed (the old call's side channel)
 
     def start(self, x: np.ndarray, v_free: np.ndarray, cis: np.ndarray) -> AlphaState:
         """The state at rest or moving with v_free: its acceleration from the balance."""
         f, _, _ = self.eq.evaluate(x)
         a = f / self.eq.mass - self.damping * v_free
         return AlphaState(np.array(x, dtype=np.float64), np.array(v_free, dtype=np.float64), a)
-
-    def step(self, s: AlphaState, dt: float, cis: np.ndarray) -> AlphaState | None:
-        """solve_step's state, None if Newton failed (self.reason says why): the call
-        sim/quasistatic reads today; solve_step's result carries the reason itself."""
-        out = self.solve_step(s, dt, cis)
-        self.reason = out.reason
-        return out.state
 
     def solve_step(self, s: AlphaState, dt: float, cis: np.ndarray) -> AlphaStep:
         """One step of dt at the cis field `cis`.

@@ -18,6 +18,12 @@ from lcetaichi.fe.engine import Engine
 
 def max_frequency(engine: Engine, relative_step: float = 1e-6) -> float:
     """omega_max [rad/s] of the engine linearised at its current positions (free nodes only)."""
+    return top_mode(engine, relative_step)[0]
+
+
+def top_mode(engine: Engine, relative_step: float = 1e-6, start: np.ndarray | None = None):
+    """(omega_max [rad/s], its mode over the dofs) of the engine linearised at its current
+    positions; `start`: the last measurement's mode, where Lanczos begins."""
     from scipy.sparse.linalg import LinearOperator, eigsh  # here: a quasi-static run needs none
     x0 = engine.positions()
     v0 = engine.velocities()
@@ -43,22 +49,21 @@ def max_frequency(engine: Engine, relative_step: float = 1e-6) -> float:
     # Start from the last measurement's top mode when there is one (it moves little between
     # measurements, so Lanczos converges in a fraction of the products), else a fixed random
     # vector (reproducible runs).
-    previous = getattr(engine, "top_mode", None)
-    if previous is not None and previous.shape == (n,) and np.any(previous):
-        v_start = previous
+    if start is not None and start.shape == (n,) and np.any(start):
+        v_start = start
     else:
         v_start = np.random.default_rng(0).standard_normal(n) * np.repeat(free, 2)
     try:
         lam, vec = eigsh(op, k=1, which="LA", tol=1e-4, v0=v_start, maxiter=400, ncv=24)
     finally:
         engine.set_positions(x0, v0)
-    engine.top_mode = vec[:, 0].copy()
-    return float(np.sqrt(max(lam[0], 0.0)))
+    return float(np.sqrt(max(lam[0], 0.0))), vec[:, 0].copy()
 
 
-def stable_time_step(engine: Engine) -> dict:
-    """The stability limit and the quantities behind it (SI)."""
-    omega = max_frequency(engine)
+def stable_time_step(engine: Engine, start: np.ndarray | None = None) -> dict:
+    """The stability limit and the quantities behind it (SI), and under "top_mode" the mode
+    of omega_max (pass it as `start` to the next measurement of the same strip)."""
+    omega, mode = top_mode(engine, start=start)
     mat = engine.material
     modulus = mat.dilatational_modulus
     zeta = mat.viscosity * omega / modulus
@@ -70,4 +75,5 @@ def stable_time_step(engine: Engine) -> dict:
         "viscous_zeta": float(zeta),
         "wave_speed": float(wave_speed),
         "courant_estimate": float(engine.mesh.node_spacing / wave_speed),
+        "top_mode": mode,
     }

@@ -177,7 +177,7 @@ def boundary_edges(triangles: np.ndarray) -> np.ndarray:
     return e[counts[inverse.ravel()] == 1]
 
 
-def _lowest_surface(xs: np.ndarray, x: np.ndarray, edges: np.ndarray) -> np.ndarray:
+def lowest_surface(xs: np.ndarray, x: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """Lowest height of the strip's outline above each abscissa xs (NaN where it is absent)."""
     p0, p1 = x[edges[:, 0]], x[edges[:, 1]]
     dx = p1[:, 0] - p0[:, 0]
@@ -189,13 +189,13 @@ def _lowest_surface(xs: np.ndarray, x: np.ndarray, edges: np.ndarray) -> np.ndar
     return np.where(np.isfinite(low), low, np.nan)
 
 
-def _mid_surface_ends(node_X: np.ndarray, x: np.ndarray) -> list[tuple[float, float]]:
+def mid_surface_ends(node_X: np.ndarray, x: np.ndarray) -> list[tuple[float, float]]:
     """Current positions of the mid-surface nodes of the two end faces (the clamp points)."""
     return [(float(x[face[len(face) // 2], 0]), float(x[face[len(face) // 2], 1]))
             for face in end_faces(node_X)]
 
 
-def _grid_rows(node_X: np.ndarray) -> np.ndarray:
+def grid_rows(node_X: np.ndarray) -> np.ndarray:
     """(gy, gx) node ids of the structured grid (node i + gx j, rows bottom to top)."""
     y0 = node_X[0, 1]
     gx = int(np.count_nonzero(np.isclose(node_X[:, 1], y0, rtol=0, atol=1e-12)))
@@ -203,9 +203,9 @@ def _grid_rows(node_X: np.ndarray) -> np.ndarray:
     return np.arange(gx * gy).reshape(gy, gx)
 
 
-def _material_outline(node_X: np.ndarray, x: np.ndarray, X0: float, X1: float) -> np.ndarray:
+def material_outline(node_X: np.ndarray, x: np.ndarray, X0: float, X1: float) -> np.ndarray:
     """Closed polyline (K, 2) around the material between reference X0 and X1, deformed."""
-    rows = _grid_rows(node_X)
+    rows = grid_rows(node_X)
     Xr = node_X[rows[0], 0]
     X0, X1 = max(X0, Xr[0]), min(X1, Xr[-1])
     if X1 <= X0:

@@ -27,7 +27,7 @@ from lcetaichi.io.export import write_trajectory_csv, write_vtu_series
 from lcetaichi.io.output import write_csv
 from lcetaichi.io.plots import plot_extraction
 from lcetaichi.fe.report import ENERGY_KEYS, csv_column
-from lcetaichi.io.results import ResultsError, load_run
+from lcetaichi.io.results import TRAJECTORY_CSV, ResultsError, load_run
 
 __all__ = ["midspan", "surface", "energies", "shape", "register", "WHAT"]
 
@@ -165,7 +165,7 @@ def _cmd_extract(args) -> int:
         print(f"wrote {len(paths) - 1} VTU files and {paths[-1]}", file=sys.stderr)
         return 0
     if what == "csv":
-        path = Path(args.csv) if args.csv else (out or run_dir) / "trajectory.csv"
+        path = Path(args.csv) if args.csv else (out or run_dir) / TRAJECTORY_CSV
         write_trajectory_csv(run_dir, path)
         print(f"wrote {path}", file=sys.stderr)
         return 0

@@ -43,15 +43,15 @@ def _umask() -> int:
     return mask
 
 
-def _json_safe(obj):
+def json_safe(obj):
     """Replace NaN/inf by None (no NaN reaches a result), numpy scalars and arrays by Python
     ones, paths by str."""
     if isinstance(obj, Mapping):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
+        return {str(k): json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
+        return [json_safe(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
+        return json_safe(obj.tolist())
     if isinstance(obj, (np.floating, float)):
         v = float(obj)
         return v if math.isfinite(v) else None
@@ -65,8 +65,8 @@ def _json_safe(obj):
 
 
 def write_json(path, data) -> Path:
-    """Indented JSON of `data` after `_json_safe`."""
-    text = json.dumps(_json_safe(data), indent=2, allow_nan=False) + "\n"
+    """Indented JSON of `data` after `json_safe`."""
+    text = json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n"
     _atomic(path, lambda fh: fh.write(text.encode()))
     return Path(path)
 

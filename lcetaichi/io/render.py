@@ -34,10 +34,12 @@ from pathlib import Path
 import numpy as np
 
 from lcetaichi.fe.mesh import sub_triangles
-from lcetaichi.io.bands import (SceneLight, _grid_rows, _lowest_surface, _material_outline,
-                                _mid_surface_ends, boundary_edges)
+from lcetaichi.io.bands import (SceneLight, grid_rows, lowest_surface, material_outline,
+                                mid_surface_ends, boundary_edges)
 from lcetaichi.io.output import write_bytes
 from lcetaichi.io.render_options import render_options
+from lcetaichi.io.results import GIF_FILE, LATEST_FILE, SUMMARY_FILE, TRAJECTORY_FILE
+from lcetaichi.scene.model import first_lit_stage
 from lcetaichi.io.transit import MIN_TRANSIT_FRAMES, in_transit, pick_frames, transit_interval
 
 __all__ = [
@@ -183,7 +185,7 @@ def _draw_light(ax, x, edges, lit, screens, view) -> None:
     for a, b in _clip(lit, xmin, xmax):
         n = max(2, int(round(600 * (b - a) / vw)))
         xs = np.linspace(a, b, n)
-        top = _lowest_surface(xs, x, edges)
+        top = lowest_surface(xs, x, edges)
         top = np.where(np.isnan(top), ymax, top)
         ax.fill_between(xs, ymin, top, color=BEAM_COLOR, alpha=BEAM_ALPHA, lw=0, zorder=1)
     bar_h = 0.035 * vh
@@ -262,7 +264,7 @@ def _draw_slice_inset(fig, ax, node_X, x, cis, size) -> None:
     above the lit face (reference µm), as a colour column and a curve; its place marked on the
     strip by a white line."""
     W, H = size
-    rows = _grid_rows(node_X)  # (gy, gx): node columns are rows[:, j], lit face first
+    rows = grid_rows(node_X)  # (gy, gx): node columns are rows[:, j], lit face first
     j = rows.shape[1] // 2
     if cis[rows[:, j]].sum() < 0.5 * cis[rows].sum(axis=0).max():
         j = int(np.argmax(cis[rows].sum(axis=0)))  # mid-span is dark: the most isomerized column
@@ -319,7 +321,7 @@ def render_frame(node_X, elem_nodes, x, cis, time_s, *, lit=None, screens=None, 
                         vmin=0.0, vmax=1.0, zorder=3)
     ax.add_collection(LineCollection(x[edges], colors="0.15", linewidths=0.6, zorder=4))
     for X0, X1 in material or ():
-        loop = _material_outline(node_X, x, X0, X1)
+        loop = material_outline(node_X, x, X0, X1)
         if len(loop):
             ax.plot(loop[:, 0], loop[:, 1], ls="--", lw=0.9, color="white", zorder=4.5)
     if clamps:
@@ -381,9 +383,9 @@ class _RunFrames:
 
     def __init__(self, run_dir):
         self.run_dir = Path(run_dir)
-        with np.load(self.run_dir / "trajectory.npz") as data:
+        with np.load(self.run_dir / TRAJECTORY_FILE) as data:
             self.arrays = {k: data[k] for k in data.files}
-        summary_path = self.run_dir / "summary.json"
+        summary_path = self.run_dir / SUMMARY_FILE
         self.summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
         self.scene = self.summary.get("scene")
         a = self.arrays
@@ -411,7 +413,7 @@ class _RunFrames:
             bands = self.light.bands(k, x, t - self.starts.get(k, 0.0))
             lit, screens, material = bands.lit, bands.screens, bands.material
             title = f"{self.scene.get('name', '')}: {self.light.caption(k)}"
-        clamps = _mid_surface_ends(a["node_X"], x) if self.clamped else None
+        clamps = mid_surface_ends(a["node_X"], x) if self.clamped else None
         kwargs.setdefault("size", frame_size(self.view, panel=True))
         kwargs.setdefault("panel", True)
         kwargs.setdefault("time_text", _frame_time_text(t, self.light_on))
@@ -462,7 +464,7 @@ def render_run(run_dir, frames: int | None = None, fps: float = 10.0, t_from: fl
     images = [run.render(i, size=size, dpi=dpi) for i in picked]
     ms = 1e3 * (time.perf_counter() - t0) / max(1, len(images))
     out = run.run_dir
-    written = {"latest": save_png(out / "latest.png", images[-1]), "frames": [], "gif": None,
+    written = {"latest": save_png(out / LATEST_FILE, images[-1]), "frames": [], "gif": None,
                "indices": picked}
     if frames > 0:
         frame_dir = out / "frames"
@@ -471,7 +473,7 @@ def render_run(run_dir, frames: int | None = None, fps: float = 10.0, t_from: fl
         for stale in frame_dir.glob("frame_*.png"):  # left by an earlier, longer render
             if stale not in written["frames"]:
                 stale.unlink()
-        written["gif"] = write_gif(out / "run.gif", images, fps=fps)
+        written["gif"] = write_gif(out / GIF_FILE, images, fps=fps)
     written["ms_per_frame"] = ms
     return written
 
@@ -528,7 +530,7 @@ class LiveRenderer:
             image = self._render(sim, tr)
             data = encode_png(image)
             write_bytes(self.run_dir / "snapshots" / f"snap_{self.count:04d}.png", data)
-            write_bytes(self.run_dir / "latest.png", data)
+            write_bytes(self.run_dir / LATEST_FILE, data)
             self.ms_per_frame.append(1e3 * (time.perf_counter() - t0))
         except Exception as err:  # noqa: BLE001 - a preview must not kill the run
             self.error = f"live rendering switched off: {type(err).__name__}: {err}"
@@ -559,11 +561,10 @@ class LiveRenderer:
         if k not in self._starts:
             self._starts.update(stage_start_times(tr.time, tr.stage))
         bands = self.light.bands(k, x, t - self._starts.get(k, t))
-        clamps = _mid_surface_ends(node_X, x) if clamped else None
+        clamps = mid_surface_ends(node_X, x) if clamped else None
         title = f"{self.scene.get('name', '')}: {self.light.caption(k)}"
         # the run's frame layout and clock (light on: the first lit stage's start, as summarize)
-        first_lit = next((j for j, st in enumerate(self.light.scene.stages)
-                          if st.lit or st.cis_fraction is not None), None)
+        first_lit = first_lit_stage(self.light.scene.stages)
         light_on = 0.0 if first_lit == 0 else self._starts.get(first_lit)
         return render_frame(node_X, elem_nodes, x, tr.snap_cis[-1], t, lit=bands.lit,
                             screens=bands.screens, clamps=clamps, title=title, view=self.view,
@@ -577,10 +578,10 @@ class LiveRenderer:
 def _cmd_render(args) -> int:
     import sys
     run_dir = Path(args.run_dir)
-    if not (run_dir / "trajectory.npz").exists():
+    if not (run_dir / TRAJECTORY_FILE).exists():
         raise FileNotFoundError(2, "no trajectory.npz (not a run folder?)",
-                                str(run_dir / "trajectory.npz"))
-    with np.load(run_dir / "trajectory.npz") as data:
+                                str(run_dir / TRAJECTORY_FILE))
+    with np.load(run_dir / TRAJECTORY_FILE) as data:
         end = float(data["time"][-1]) if len(data["time"]) else 0.0
     written = render_run(run_dir, **render_options(args, end))
     print(f"{run_dir}: {len(written['frames'])} frames, latest.png"

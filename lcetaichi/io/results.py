@@ -51,11 +51,27 @@ from lcetaichi.errors import LceError
 from lcetaichi.fe.report import ENERGY_KEYS
 from lcetaichi.fe.report import UNITS as REPORT_UNITS
 
-__all__ = ["TRAJECTORY_FILE", "SUMMARY_FILE", "UNITS", "UNITS_KEY", "ResultsError", "with_units",
-           "read_run", "load_run"]
+__all__ = ["TRAJECTORY_FILE", "SUMMARY_FILE", "CHECKPOINT_FILE", "LATEST_FILE", "GIF_FILE",
+           "TRAJECTORY_CSV", "RUN_FILES", "RUN_DIRS", "RUN_MARKERS", "UNITS", "UNITS_KEY",
+           "ResultsError", "with_units", "read_run", "load_run"]
 
+# The run folder's files: every module that writes or reads one names it from here.
 TRAJECTORY_FILE = "trajectory.npz"
 SUMMARY_FILE = "summary.json"
+CHECKPOINT_FILE = "checkpoint.npz"  # while a run can be resumed (removed when it completes)
+LATEST_FILE = "latest.png"  # the newest frame, redrawn while the run goes
+GIF_FILE = "run.gif"
+TRAJECTORY_CSV = "trajectory.csv"  # lcetaichi extract --csv
+# What a run, and the commands that read a run folder back (render, extract --out RUN_DIR),
+# write into a run folder: a fresh run over an old one removes these (and only these) first, so
+# no stale frame, ParaView series or extract outlives the run it came from.
+RUN_FILES = (SUMMARY_FILE, TRAJECTORY_FILE, CHECKPOINT_FILE, LATEST_FILE, GIF_FILE, TRAJECTORY_CSV,
+             *(f"{what}.{ext}" for what in ("midspan", "surface", "energies", "shape")
+               for ext in ("csv", "png", "json")))
+RUN_DIRS = {"frames": ("frame_*.png",), "snapshots": ("snap_*.png",),
+            "paraview": ("snap_*.vtu", "run.pvd")}
+# A folder holding one of these is a run folder (only then is anything removed).
+RUN_MARKERS = (SUMMARY_FILE, TRAJECTORY_FILE, CHECKPOINT_FILE)
 UNITS_KEY = "units"
 
 # The unit of every trajectory.npz array (SI; "1" dimensionless, "index"/"count" integers).

@@ -88,7 +88,8 @@ class Output:
     snapshots: int  # snapshots written over the run
     frames: int  # GIF frames (0 = no GIF)
     render: bool  # draw frames and snapshots at all
-    checkpoint_steps: int  # write a checkpoint every this many steps (0 = never)
+    checkpoint_steps: int  # a checkpoint every this many solver steps (0 = no checkpoints)
+    checkpoint_wall_s: float = 30.0  # ... or every this many seconds of wall time (0: steps only)
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,18 @@ class Stage:
     @property
     def lit(self) -> bool:
         return self.light == "on"
+
+    @property
+    def drives_cis(self) -> bool:
+        """Light on, or a prescribed cis field: the stage that turns "the light on"."""
+        return self.lit or self.cis_fraction is not None
+
+
+def first_lit_stage(stages) -> int | None:
+    """The index of the first stage with light (or a prescribed cis field): the light comes on
+    at its start.  None: the light never comes on.  (Stages may be Stage objects or anything
+    with their `lit` and `cis_fraction`.)"""
+    return next((k for k, st in enumerate(stages) if st.lit or st.cis_fraction is not None), None)
 
 
 @dataclass(frozen=True)

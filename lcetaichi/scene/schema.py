@@ -102,7 +102,11 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         Key("snapshots", "snapshots", Number(ge=2, le=10000, integer=True), 40),
         Key("frames", "frames", Number(ge=0, le=10000, integer=True), 40),
         Key("render", "render", Flag(), True),
+        # a checkpoint every checkpoint_steps solver steps (an explicit time step, or a
+        # quasi-static equilibrium or snap step) or checkpoint_wall_s seconds of wall time,
+        # whichever comes first, and at an interrupt; checkpoint_steps = 0: no checkpoints
         Key("checkpoint_steps", "checkpoint_steps", Number(ge=0, le=1e12, integer=True), 50000),
+        Key("checkpoint_wall_s", "checkpoint_wall_s", Number(ge=0, le=1e9), 30.0),
     ),
 }
 

@@ -3,7 +3,7 @@
 Scenes batch together when their Engines would be the same (`batch_key`: geometry, mesh,
 precision, material, mass scaling, damping); the light, the stages, the initial shape and the
 clocks may differ, as they do between the points of a sweep row.  Each strip keeps its own
-Simulation, light model, time step, stage logic and outputs: `stages.stage_chunks` runs it as a
+Simulation, light model, time step, stage logic and outputs: `stages.StageLoop` runs it as a
 generator that stops where its strip must advance, and the batch advances every waiting strip
 in one `Engine.advance_strips` (one launch on a CPU, one launch a step on a GPU, over all the
 strips' elements).  Per strip the arithmetic is that of a run on its own, so the results are the
@@ -25,7 +25,7 @@ from lcetaichi.errors import RunError
 from lcetaichi.sim.recorder import Recorder
 from lcetaichi.sim.runner import LiveOutput, finish_run, prepare_out_dir
 from lcetaichi.sim.simulation import Simulation, strip_model
-from lcetaichi.sim.stages import stage_chunks
+from lcetaichi.sim.stages import StageLoop
 
 
 def batch_key(scene) -> tuple:
@@ -55,7 +55,8 @@ class _Strip:
     recorder: Recorder
     live: LiveOutput
     out_dir: Path
-    chunks: object = None  # the stage_chunks generator
+    loop: StageLoop | None = None
+    chunks: object = None  # its stages as a generator (StageLoop.chunks)
     request: tuple | None = None  # (steps, dt) it waits for
     reports: list = field(default_factory=list)
     status: str = "running"
@@ -101,9 +102,11 @@ def run_batch(scenes, out_dirs, arch: str = "cpu", force: bool = False,
     for b, (scene, out) in enumerate(zip(scenes, out_dirs)):
         sim = Simulation(scene, arch=arch, engine=engine.strip(b))
         recorder = Recorder(sim, scene.output.snapshots)
-        live = LiveOutput(out, scene, wall0)
-        strip = _Strip(sim, recorder, live, out)
-        strip.chunks = stage_chunks(sim, recorder, on_chunk=live)
+        loop = StageLoop(sim, recorder)
+        live = LiveOutput(out, scene, wall0, solver=loop.solver)
+        loop.on_chunk = live
+        strip = _Strip(sim, recorder, live, out, loop=loop)
+        strip.chunks = loop.chunks()
         strips.append(strip)
     try:
         for strip in strips:
@@ -131,5 +134,6 @@ def run_batch(scenes, out_dirs, arch: str = "cpu", force: bool = False,
             summaries.append(finish_run(
                 strip.sim, strip.recorder, strip.live, strip.reports, strip.wall or total,
                 strip.status, strip.message, strip.out_dir, quiet,
-                extra={"batch": {"strips": len(strips), "index": b, "wall_s": total}}))
+                extra={"batch": {"strips": len(strips), "index": b, "wall_s": total}},
+                solver=strip.loop.solver))
     return summaries

@@ -3,60 +3,61 @@
 A checkpoint (`checkpoint.npz` in the run folder, written atomically) holds the engine state
 (positions, velocities, forces, cis fraction, dissipated energy), the clocks and step count,
 the time step, the stage in progress with its start time and the reports of finished stages,
-the cis driver's own state, and the recorder (trajectory and snapshots so far).  Resuming
-restores all of it, so on the CPU backend a resumed run continues bit for bit as the
+the cis driver's and the solver's own state (a quasi-static path, a snap in progress), and the
+recorder (trajectory and snapshots so far).  Resuming restores all of it, so on the CPU backend a resumed run continues bit for bit as the
 uninterrupted run would have (forces are summed in a fixed order there).
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
-from lcetaichi.fe.report import ENERGY_KEYS
-from lcetaichi.io import output
 from lcetaichi.errors import RunError
+from lcetaichi.io import output
+from lcetaichi.io.results import CHECKPOINT_FILE
+from lcetaichi.sim.recorder import Trajectory
 
-FILENAME = "checkpoint.npz"
-_TRAJ_LISTS = ("time", "mid_x", "mid_y", "stage", *ENERGY_KEYS,
-               "residual", "snap_time", "snap_stage",
-               "stability_time", "lowest_eigenvalue", "stability_stage")
-_SNAP_LISTS = ("snap_x", "snap_cis")
+# every series of the trajectory (its fields are the one list of them)
+_SERIES = tuple(f.name for f in fields(Trajectory))
 
 
-def save(out_dir: Path, sim, recorder, stage: int, t0: float, reports: list, driver) -> None:
+def save(out_dir: Path, sim, recorder, run, reports: list, solver) -> None:
+    """Write the checkpoint of the state now: `run` the stage in progress (`solver.StageRun`),
+    `reports` those of the stages before it, `solver` the solver's own state."""
     eng, tr = sim.engine, recorder.traj
-    top_mode = getattr(eng, "top_mode", None)
     arrays = {
         "node_x": eng.positions(), "node_v": eng.velocities(),
         "node_f": eng.nodal_forces(), "node_cis": eng.cis(),
         "dissipated": np.array(eng.dissipated),
         "time_mech": np.array(sim.time_mech), "steps": np.array(sim.steps),
         "chunks": np.array(sim.chunks), "dt_scale": np.array(sim.dt_scale), "spacing_at_measure": np.array(sim.spacing_at_measure),
-        "dt": np.array(sim.dt), "record_steps": np.array(sim.record_steps), "stage_index": np.array(stage), "stage_t0": np.array(t0),
+        "dt": np.array(sim.dt), "record_steps": np.array(sim.record_steps), "stage_index": np.array(run.index), "stage_t0": np.array(run.t0),
+        "stage_steps0": np.array(run.steps0),
         "recorder_every": np.array(recorder.every), "recorder_count": np.array(recorder.count),
         # the Lanczos start of the next time-step measurement (the same dt after a resume)
-        "top_mode": np.zeros(0) if top_mode is None else top_mode,
+        "top_mode": np.zeros(0) if sim.top_mode is None else sim.top_mode,
     }
-    for name in _TRAJ_LISTS:
+    for name in _SERIES:
         arrays["traj_" + name] = np.array(getattr(tr, name))
-    for name in _SNAP_LISTS:
-        arrays["traj_" + name] = np.array(getattr(tr, name))
-    for key, value in driver.get_state().items():
+    for key, value in run.driver.get_state().items():
         arrays["driver_" + key] = np.asarray(value)
+    for key, value in solver.get_state().items():
+        arrays["solver_" + key] = np.asarray(value)
     for key, value in recorder.snap_state().items():
         arrays["snapwatch_" + key] = value
     meta = {"scene": sim.scene.raw, "reports": reports, "stability": sim.stability}
-    arrays["meta"] = np.array(json.dumps(output._json_safe(meta)))
-    output.write_npz(out_dir / FILENAME, **arrays)
+    arrays["meta"] = np.array(json.dumps(output.json_safe(meta)))
+    output.write_npz(out_dir / CHECKPOINT_FILE, **arrays)
 
 
 def load(out_dir: Path, scene) -> dict:
-    path = Path(out_dir) / FILENAME
+    path = Path(out_dir) / CHECKPOINT_FILE
     if not path.exists():
-        raise RunError(f"nothing to resume in {out_dir}: no {FILENAME} (the run finished, or "
+        raise RunError(f"nothing to resume in {out_dir}: no {CHECKPOINT_FILE} (the run finished, or "
                        f"never wrote a checkpoint: see output.checkpoint_steps)")
     with np.load(path, allow_pickle=False) as data:
         state = {k: data[k] for k in data.files}
@@ -81,14 +82,10 @@ def restore(sim, recorder, state: dict) -> None:
     sim.dt = float(state["dt"])
     sim.stability = state["meta"]["stability"]
     sim.record_steps = int(state["record_steps"])
-    if "top_mode" in state and state["top_mode"].size:
-        eng.top_mode = state["top_mode"].copy()
+    sim.top_mode = state["top_mode"].copy() if state["top_mode"].size else None
     recorder.every = int(state["recorder_every"])
     recorder.count = int(state["recorder_count"])
-    for name in _TRAJ_LISTS:
-        if "traj_" + name in state:  # (a checkpoint from before the quasi-static series)
-            setattr(tr, name, list(state["traj_" + name]))
-    for name in _SNAP_LISTS:
+    for name in _SERIES:
         setattr(tr, name, list(state["traj_" + name]))
     recorder.set_snap_state({k[len("snapwatch_"):]: v for k, v in state.items()
                              if k.startswith("snapwatch_")})
@@ -98,7 +95,11 @@ def driver_state(state: dict) -> dict:
     return {k[len("driver_"):]: v for k, v in state.items() if k.startswith("driver_")}
 
 
+def solver_state(state: dict) -> dict:
+    return {k[len("solver_"):]: v for k, v in state.items() if k.startswith("solver_")}
+
+
 def remove(out_dir: Path) -> None:
-    path = Path(out_dir) / FILENAME
+    path = Path(out_dir) / CHECKPOINT_FILE
     if path.exists():
         path.unlink()

@@ -7,7 +7,7 @@ to a file or a log), plain lines: one when a stage starts, then one every PLAIN_
 of wall time or every PLAIN_STEP of the stage, whichever comes first.
 
 `Progress` is driven by the run's per-chunk callback (`runner.LiveOutput`): `stage_start`
-once per stage (from `stages._stage_chunks`), `chunk` after each chunk's trajectory sample.
+once per stage (from `stages.StageLoop`), `chunk` after each chunk's trajectory sample.
 It only reads what the chunk loop has already computed (the clock, the recorder's newest
 mid-span sample), so it adds no engine work.  Batches and sweeps have their own bars and no
 `Progress`.
@@ -21,6 +21,7 @@ import time
 from tqdm import tqdm
 
 from lcetaichi.fe.measure import classify_state
+from lcetaichi.scene.model import first_lit_stage
 
 # Plain (piped) output: a line at least every this many wall seconds, and at every tenth.
 PLAIN_EVERY_S = 5.0
@@ -47,8 +48,8 @@ def stage_label(stages, k: int) -> str:
             return f"prescribed cis {cis[0]:g} (bottom) to {cis[1]:g} (top)"
         return f"prescribed cis {cis:g}"
     if not st.lit:
-        earlier = any(s.lit or s.cis_fraction is not None for s in stages[:k])
-        return "light off" if earlier else "dark relax"
+        first = first_lit_stage(stages)
+        return "light off" if first is not None and first < k else "dark relax"
     power = f"{st.intensity / 10.0:.4g} mW/cm²"  # W/m^2 -> mW/cm^2
     if st.mask == "uniform":
         return f"uniform light at {power}"
@@ -221,7 +222,7 @@ class Progress:
         """When the first lit (or prescribed-cis) stage started: the end of the stage before,
         as `runner.summarize` times it; None when no stage has light."""
         stages = self.scene.stages
-        first = next((k for k, st in enumerate(stages) if st.lit or st.cis_fraction is not None), None)
+        first = first_lit_stage(stages)
         if first is None:
             return None
         if first == 0:

@@ -15,7 +15,7 @@ output.snapshots regular ones.  The trajectory arrays themselves are the same ei
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -26,7 +26,8 @@ from lcetaichi.sim.simulation import Simulation
 
 @dataclass
 class Trajectory:
-    """Samples taken every record interval (SI, time in physical seconds)."""
+    """Samples taken every record interval (SI, time in physical seconds): the one list of the
+    trajectory's series (trajectory.npz and the checkpoint store each of them)."""
 
     time: list = field(default_factory=list)
     mid_x: list = field(default_factory=list)
@@ -45,6 +46,10 @@ class Trajectory:
     stability_time: list = field(default_factory=list)
     lowest_eigenvalue: list = field(default_factory=list)
     stability_stage: list = field(default_factory=list)
+
+
+# The series that hold stage indices (int32 in trajectory.npz; the others are float).
+INDEX_SERIES = ("stage", "snap_stage", "stability_stage")
 
 
 # Around a snap every chunk is a snapshot, from this many radians of the first mode before the
@@ -208,19 +213,14 @@ class Recorder:
                                state["ring_stage"].tolist()))
 
     def arrays(self) -> dict:
+        """trajectory.npz: every series of the Trajectory (its stage indices as int32), the
+        mid-span deflection and the mesh (io.results documents each array)."""
         tr, mesh = self.traj, self.sim.mesh
+        series = {f.name: np.array(getattr(tr, f.name), dtype=np.int32 if f.name in INDEX_SERIES else None)
+                  for f in fields(Trajectory)}
         return dict(
-            time=np.array(tr.time), mid_x=np.array(tr.mid_x), mid_y=np.array(tr.mid_y),
-            mid_deflection=np.array(tr.mid_y) - 0.5 * mesh.thickness,
-            stage=np.array(tr.stage, dtype=np.int32),
-            **{key: np.array(getattr(tr, key)) for key in ENERGY_KEYS},
-            residual=np.array(tr.residual),
-            snap_time=np.array(tr.snap_time), snap_x=np.array(tr.snap_x),
-            snap_cis=np.array(tr.snap_cis), snap_stage=np.array(tr.snap_stage, dtype=np.int32),
+            **series, mid_deflection=np.array(tr.mid_y) - 0.5 * mesh.thickness,
             node_X=mesh.node_X, elem_nodes=mesh.elem_nodes,
             grid_shape=np.array(mesh.grid_shape), mid_surface=mesh.mid_surface,
             midspan_node=np.array(mesh.midspan_node),
-            stability_time=np.array(tr.stability_time, dtype=float),
-            lowest_eigenvalue=np.array(tr.lowest_eigenvalue, dtype=float),
-            stability_stage=np.array(tr.stability_stage, dtype=np.int32),
         )

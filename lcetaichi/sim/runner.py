@@ -18,47 +18,41 @@ from pathlib import Path
 
 import numpy as np
 
-from lcetaichi import __version__, backend
+from lcetaichi import backend
+from lcetaichi.version import __version__
 from lcetaichi.fe import measure
 from lcetaichi.errors import RunError
 from lcetaichi.io import output
-from lcetaichi.io.results import with_units
+from lcetaichi.io.results import (CHECKPOINT_FILE, RUN_DIRS, RUN_FILES, RUN_MARKERS, SUMMARY_FILE,
+                                  TRAJECTORY_FILE, with_units)
+from lcetaichi.scene.model import first_lit_stage
 from lcetaichi.sim import checkpoint
+from lcetaichi.sim.interrupts import Interrupted, catching_signals
 from lcetaichi.sim.recorder import Recorder
+from lcetaichi.sim.chunks import drive
 from lcetaichi.sim.simulation import Simulation
-from lcetaichi.sim.stages import run_stages
+from lcetaichi.sim.stages import StageLoop
 
 # Window around a snap's crossing for the energy it releases (radians of the first mode).
 SNAP_WINDOW_RADIANS = 20.0
 
 
-# What a run, and the commands that read a run folder back (render, extract --out RUN_DIR),
-# write into a run folder: a fresh run over an old one removes these (and only these) first, so
-# no stale frame, ParaView series or extract outlives the run it came from.
-RUN_FILES = ("summary.json", "trajectory.npz", checkpoint.FILENAME, "latest.png", "run.gif",
-             "trajectory.csv",
-             *(f"{what}.{ext}" for what in ("midspan", "surface", "energies", "shape")
-               for ext in ("csv", "png", "json")))
-RUN_DIRS = {"frames": ("frame_*.png",), "snapshots": ("snap_*.png",),
-            "paraview": ("snap_*.vtu", "run.pvd")}
-# A folder holding one of these is a run folder (only then is anything removed).
-RUN_MARKERS = ("summary.json", "trajectory.npz", checkpoint.FILENAME)
+class RunInterrupted(Interrupted):
+    """A run stopped by Ctrl-C or SIGTERM after writing its summary (status "interrupted"),
+    trajectory and a checkpoint of the state at the stop.  time_s: the physical time reached;
+    checkpoint_s: the time of the checkpoint a resume continues from (None: no checkpoint,
+    start over); signum: the signal (exit status 128 + signum)."""
 
-
-class RunInterrupted(KeyboardInterrupt):
-    """A run stopped by Ctrl-C (or SIGTERM, from the CLI) after writing its summary (status
-    "interrupted"), trajectory and frames.  time_s: the physical time reached; checkpoint_s:
-    the time of the checkpoint a resume continues from (None: no checkpoint, start over)."""
-
-    def __init__(self, out_dir: Path, time_s: float, checkpoint_s: float | None):
-        self.out_dir, self.time_s, self.checkpoint_s = Path(out_dir), time_s, checkpoint_s
-        super().__init__(f"interrupted at t = {time_s:.4g} s; results so far in {out_dir}")
+    def __init__(self, out_dir: Path, time_s: float, checkpoint_s: float | None, signum: int):
+        self.out_dir = Path(out_dir)
+        super().__init__(signum, f"interrupted at t = {time_s:.4g} s; results so far in {out_dir}",
+                         time_s, checkpoint_s)
 
 
 def _check_out_dir(out_dir: Path, scene, force: bool) -> None:
     """Refuse (unless force) a folder holding another scene's run, or a finished run of this
     one; a run of this scene that did not finish (running, interrupted, failed) is rerun."""
-    summary = out_dir / "summary.json"
+    summary = out_dir / SUMMARY_FILE
     if not summary.exists() or force:
         return
     try:
@@ -139,18 +133,30 @@ def make_provenance(preset: str | None = None, command: list[str] | None = None,
             "taichi_cpu_threads": taichi_threads()}
 
 
+def light_on_time(scene, reports: list[dict]) -> float | None:
+    """When the light came on [s]: the start of the first lit stage (the end of the one before;
+    0 when the scene starts lit, as the flat-strip scenes do).  None: it never came on, or its
+    stage has not started yet."""
+    first = first_lit_stage(scene.stages)
+    if first is None:
+        return None
+    if first == 0:
+        return 0.0
+    return reports[first - 1]["end_time_s"] if first <= len(reports) else None
+
+
 def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: float,
               status: str = "completed", message: str | None = None,
-              provenance: dict | None = None) -> dict:
+              provenance: dict | None = None, solver=None, interrupt=None) -> dict:
+    """summary.json of a run that has ended (or is running): `solver` gives its counts (None:
+    none yet), `interrupt` (an `Interrupted`) where and when it stopped."""
     scene, mesh = sim.scene, sim.mesh
     x = sim.engine.positions()
     arrays = recorder.arrays()
     d = measure.midspan_deflection(mesh, x)
-    # the light acts on the state the stages before the first lit one leave (t = 0 when the
-    # scene starts lit, as the flat-strip scenes do)
-    first_lit = next((k for k, st in enumerate(scene.stages) if st.lit or st.cis_fraction is not None),
-                     1 if len(scene.stages) > 1 else 0)
-    t_start = reports[first_lit - 1]["end_time_s"] if 0 < first_lit <= len(reports) else 0.0
+    # the light acts on the state the stages before the first lit one leave
+    light_on = light_on_time(scene, reports)
+    t_start = light_on if light_on is not None else 0.0
     outcome = measure.snap_outcome(arrays["time"], arrays["mid_deflection"], mesh.thickness, t_start)
     energies = sim.engine.energies()
     volume = mesh.length * mesh.thickness
@@ -161,24 +167,26 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
         stored = arrays["energy_elastic"] + arrays["energy_nematic"]
         release = measure.energy_release(arrays["time"], stored, outcome["snap_time_s"], window)
         release = release / volume * 1e-3  # J/m^3 -> mJ/cm^3
-    path = getattr(sim, "path", None)  # the quasi-static solver's counts
-    stats = path.stats() if path is not None else {}
-    folds = [t for t in stats.get("fold_times_s", []) if t >= t_start]
+    work = solver.summary_fields(t_start) if solver is not None else {
+        "fold_time_after_light_s": None, "newton_steps": 0, "newton_iterations": 0,
+        "dynamic_steps": sim.steps, "quasistatic": None}
+    if light_on is None:
+        work["fold_time_after_light_s"] = None
     summary = {
         "name": scene.name, "status": status, "message": message,
         "solver": scene.dynamics.solver,
         **outcome,
         # the same crossing, timed from when the light came on (independent of how long the
-        # dark preparation took to meet its steady test)
-        "light_on_s": t_start,
+        # dark preparation took to meet its steady test); null when the light never came on
+        "light_on_s": light_on,
         "snap_time_after_light_s": (outcome["snap_time_s"] - t_start
-                                    if outcome["snap_time_s"] is not None else None),
-        # quasi-static: the first fold after light-on (the snap time is the fold plus the transit)
-        "fold_time_after_light_s": folds[0] - t_start if folds else None,
-        "newton_steps": stats.get("newton_steps", 0),
-        "newton_iterations": stats.get("newton_iterations", 0),
-        "dynamic_steps": stats.get("dynamic_steps", sim.steps),
-        "quasistatic": stats or None,
+                                    if outcome["snap_time_s"] is not None and light_on is not None
+                                    else None),
+        # fold_time_after_light_s (quasi-static: the first fold after light-on; the snap time
+        # is the fold plus the transit), newton_steps, newton_iterations, dynamic_steps, quasistatic
+        **work,
+        "interrupted_at_s": interrupt.time_s if interrupt is not None else None,
+        "checkpoint_time_s": interrupt.checkpoint_s if interrupt is not None else None,
         "energy_release_mJ_cm3": release,
         "mid_deflection_um": d * 1e6,
         "length_ratio": measure.length_ratio(mesh, x),
@@ -205,8 +213,8 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
 
 
 def write_results(out_dir: Path, summary: dict, recorder: Recorder) -> None:
-    output.write_npz(out_dir / "trajectory.npz", **with_units(recorder.arrays()))
-    output.write_json(out_dir / "summary.json", summary)
+    output.write_npz(out_dir / TRAJECTORY_FILE, **with_units(recorder.arrays()))
+    output.write_json(out_dir / SUMMARY_FILE, summary)
 
 
 class LiveOutput:
@@ -216,8 +224,9 @@ class LiveOutput:
     (`sim.progress.Progress`), or None; `provenance`: the summary's (default: made here)."""
 
     def __init__(self, out_dir: Path, scene, wall0: float, every_wall_s: float = 20.0,
-                 progress=None, provenance: dict | None = None):
-        self.out_dir, self.wall0, self.every = out_dir, wall0, every_wall_s
+                 progress=None, provenance: dict | None = None, solver=None, stop=None):
+        self.out_dir, self.wall0, self.every, self.solver = out_dir, wall0, every_wall_s, solver
+        self.stop = stop  # the run's interrupts.StopRequest: a signal cuts a live frame short
         self.last = time.perf_counter()
         self.progress = progress
         self.provenance = provenance if provenance is not None else make_provenance()
@@ -232,75 +241,102 @@ class LiveOutput:
 
     def __call__(self, sim, recorder) -> None:
         if self.renderer is not None:
-            self.renderer(sim, recorder)
+            if self.stop is not None:
+                self.stop.abortable(self.renderer, sim, recorder)
+            else:
+                self.renderer(sim, recorder)
         if self.progress is not None:
             self.progress.chunk(sim, recorder)
         now = time.perf_counter()
         if now - self.last >= self.every:
             self.last = now
             summary = summarize(sim, recorder, [], now - self.wall0, status="running",
-                                provenance=self.provenance)
+                                provenance=self.provenance, solver=self.solver)
             write_results(self.out_dir, summary, recorder)
 
-    def finish(self, sim, recorder) -> None:
+    def finish(self, sim, recorder, render: bool = True) -> None:
+        """The display closed and (with render) the renderer's last frame drawn."""
         if self.progress is not None:
             self.progress.close(sim)
-        if self.renderer is not None:
+        if self.renderer is not None and render:
             self.renderer.finish(sim, recorder)
 
 
 def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: bool = False,
               resume: bool = False, preset: str | None = None,
-              command: list[str] | None = None) -> dict:
+              command: list[str] | None = None, solver_options=None,
+              render_interrupted: bool = False) -> dict:
     """Run a scene end to end and write summary.json, trajectory.npz and (unless
     output.render = false) frames, latest.png and run.gif into out_dir.  With resume=True,
-    continue the run whose checkpoint is in out_dir.
+    continue the run whose checkpoint is in out_dir.  solver_options: the solver's tuning
+    (`sim.quasistatic.QuasiStaticOptions`; None: its defaults).
 
     A folder holding another scene's run, or a finished run of this scene, is refused unless
     force; what an earlier run left there is removed first (`clear_run_outputs`).  Unless quiet,
     stderr shows the progress (`sim.progress`) and a result line.  preset, command: recorded in
-    the summary's "provenance" (the CLI passes its --preset and command line).  Ctrl-C ends the
-    run with its results written (status "interrupted") and raises `RunInterrupted`."""
+    the summary's "provenance" (the CLI passes its --preset and command line).
+
+    Ctrl-C or SIGTERM (from the main thread) stops the run at the solver's next safe point:
+    a checkpoint of the state there, the summary (status "interrupted", interrupted_at_s,
+    checkpoint_time_s) and the trajectory are written, no frames unless render_interrupted,
+    and `RunInterrupted` is raised."""
     out_dir = Path(out_dir)
     started = datetime.now(timezone.utc)
     state = checkpoint.load(out_dir, scene) if resume else None
     if not resume:
         prepare_out_dir(out_dir, scene, force)
+    with catching_signals() as stop:
+        return _run(scene, out_dir, arch, quiet, state, preset, command, solver_options,
+                    render_interrupted, started, stop)
+
+
+def _run(scene, out_dir: Path, arch: str, quiet: bool, state, preset, command, solver_options,
+         render_interrupted: bool, started, stop) -> dict:
     wall0 = time.perf_counter()
     progress = None
     if not quiet:
         from lcetaichi.sim.progress import Progress
         progress = Progress(scene)
     backend.ensure(arch, scene.mesh.float_bits)
-    made = make_provenance(preset, command, resumed=resume, started=started)
+    made = make_provenance(preset, command, resumed=state is not None, started=started)
     if progress is not None:
         progress.compiling()
     sim = Simulation(scene, arch=arch)
     recorder = Recorder(sim, scene.output.snapshots)
-    live = LiveOutput(out_dir, scene, wall0, progress=progress, provenance=made)
+    loop = StageLoop(sim, recorder, checkpoint_dir=out_dir, stop=stop, options=solver_options)
+    live = LiveOutput(out_dir, scene, wall0, progress=progress, provenance=made, solver=loop.solver,
+                      stop=stop)
+    loop.on_chunk = live
     if progress is not None and state is not None:
         progress.note(f"{scene.name}: resuming at t = "
                       f"{float(state['time_mech']) / sim.mech_per_second:.4g} s from {out_dir}")
-    status, message, reports = "completed", None, []
+    status, message, reports, interrupt = "completed", None, [], None
     try:
-        reports = run_stages(sim, recorder, on_chunk=live, resume=state, checkpoint_dir=out_dir)
+        reports = drive(sim, loop.chunks(state))
     except RunError as err:
-        status, message = "failed", str(err)
-    except KeyboardInterrupt as stop:  # Ctrl-C; the CLI turns SIGTERM into one with its reason
-        status, message = "interrupted", str(stop) or "interrupted by the user (Ctrl-C)"
+        status, message, reports = "failed", str(err), loop.reports
+    except KeyboardInterrupt as stop_:  # Interrupted: a signal at a safe point (or at once)
+        interrupt = stop_ if isinstance(stop_, Interrupted) else Interrupted(message=str(stop_))
+        if interrupt.time_s is None:  # it came between two safe points: no checkpoint of it
+            interrupt.time_s, interrupt.checkpoint_s = sim.time, _checkpoint_time(out_dir, sim)
+        status, message = "interrupted", str(stop_) or "interrupted by the user (Ctrl-C)"
+        reports = loop.reports
+        stop.signum = None  # acted on: only a signal from here on stops the writing
     finally:
-        live.finish(sim, recorder)
+        stop.armed = True  # a signal while the results are written waits for them
+        live.finish(sim, recorder, render=status != "interrupted" or render_interrupted)
     summary = finish_run(sim, recorder, live, reports, time.perf_counter() - wall0, status,
-                         message, out_dir, quiet)
+                         message, out_dir, quiet, solver=loop.solver, interrupt=interrupt,
+                         render=status != "interrupted" or render_interrupted, stop=stop)
     if status == "failed":
         raise RunError(f"{message} (last good state kept in {out_dir})")
-    if status == "interrupted":
-        raise RunInterrupted(out_dir, sim.time, _checkpoint_time(out_dir, sim))
+    if interrupt is not None:
+        raise RunInterrupted(out_dir, sim.time, interrupt.checkpoint_s, interrupt.signum)
     return summary
 
 
 def _checkpoint_time(out_dir: Path, sim: Simulation) -> float | None:
-    path = out_dir / checkpoint.FILENAME
+    path = out_dir / CHECKPOINT_FILE
     if not path.exists():
         return None
     try:
@@ -320,27 +356,32 @@ def prepare_out_dir(out_dir: Path, scene, force: bool) -> None:
 
 def finish_run(sim: Simulation, recorder: Recorder, live: LiveOutput, reports: list[dict],
                wall: float, status: str, message: str | None, out_dir: Path, quiet: bool,
-               extra: dict | None = None) -> dict:
-    """Summarize a run that has ended (any status), write its results and frames, and return
-    the summary (with `extra` fields added)."""
+               extra: dict | None = None, solver=None, interrupt=None, render: bool = True,
+               stop=None) -> dict:
+    """Summarize a run that has ended (any status), write its results and (with render) its
+    frames, and return the summary (with `extra` fields added).  stop: the run's
+    `interrupts.StopRequest`, disarmed for the frames (a signal stops the drawing at once)."""
     scene = sim.scene
-    summary = summarize(sim, recorder, reports, wall, status, message, live.provenance)
+    summary = summarize(sim, recorder, reports, wall, status, message, live.provenance,
+                        solver=solver, interrupt=interrupt)
     summary.update(extra or {})
     if live.renderer is not None:
         summary["render_ms_per_frame"] = float(np.mean(live.renderer.ms_per_frame)) if live.renderer.ms_per_frame else None
     write_results(out_dir, summary, recorder)
     if status == "completed":
         checkpoint.remove(out_dir)
-    if scene.output.render and scene.output.frames > 0:
+    if stop is not None:
+        stop.armed = False
+        if stop.requested:  # it came while the results were written: they are, stop now
+            raise Interrupted(stop.signum, time_s=sim.time)
+    if render and scene.output.render and scene.output.frames > 0:
         from lcetaichi.io.render import render_run
         render_run(out_dir, frames=scene.output.frames)
     note = recorder.snapshot_note()
     if note and not quiet:
         print(f"lcetaichi: note: {note}", file=sys.stderr)
     if not quiet and status != "interrupted":  # an interrupted run's line is the caller's
-        work = (f"{summary['newton_steps']} quasi-static steps ({summary['newton_iterations']} Newton "
-                f"iterations) and {summary['dynamic_steps']} snap steps"
-                if summary["solver"] == "quasistatic" else f"{sim.steps} steps")
+        work = solver.work_text(summary) if solver is not None else f"{sim.steps} steps"
         print(f"{scene.name}: {summary['final_state']} (from {summary['initial_state']}), "
               f"snapped={summary['snapped']}, mid-span {summary['mid_deflection_um']:.2f} µm, "
               f"{work} in {summary['wall_s']:.1f} s -> {out_dir}", file=sys.stderr)

@@ -25,6 +25,7 @@ from lcetaichi.fe.mesh import build_strip_mesh, held_nodes
 from lcetaichi.fe.shapes import buckled_positions
 from lcetaichi.fe.stability import stable_time_step
 from lcetaichi.fe.report import STATUS_INVERTED, STATUS_LOCKUP, STATUS_NONFINITE
+from lcetaichi.sim.solver import clock_of
 
 # The stability limit is measured again every this many radians of the first mode (it moves as
 # the strip deforms; see also stages.RESTEP_SHRINK).
@@ -75,18 +76,19 @@ class Simulation:
         self.omega1 = first_bending_frequency(st.length, st.thickness, self.material,
                                               scene.dynamics.mass_scaling)
         self.engine.set_mass_damping(2.0 * scene.dynamics.mass_damping_ratio * self.omega1)
-        # the quasi-static solver runs the physical clock (R = omega_1 tau): no scaling at all
-        self.quasistatic = scene.dynamics.solver == "quasistatic"
-        self.mech_per_second = (1.0 if self.quasistatic else
+        # a solver on the physical clock (R = omega_1 tau): no scaling at all
+        clock = clock_of(scene.dynamics)
+        self.mech_per_second = (1.0 if clock.physical else
                                 scene.light.time_scale / (self.omega1 * scene.light.cis_lifetime))
         self.time_mech = 0.0
         self.steps = 0
         self.chunks = 0
         self.dt_scale = 1.0  # halved after each blow-up that a smaller step fixes
+        self.top_mode = None  # the fastest mode at the last stability measurement
         self.stress_scale = mat.shear_modulus * self.mesh.node_spacing
         self._lay_initial_state()
         self.warnings = []
-        if self.quasistatic and scene.dynamics.snap_integrator != "explicit":
+        if not clock.explicit_steps:
             self._no_explicit_clock()
         else:
             self.update_time_step()
@@ -101,7 +103,8 @@ class Simulation:
         """Measure the stability limit at the current state and set dt from it.  Done at every
         stage start: a stage's cis field and the shape it leaves change the fastest frequency
         (a fully isomerized strip is 25 % shorter, so its elements are too)."""
-        self.stability = stable_time_step(self.engine)
+        self.stability = stable_time_step(self.engine, start=self.top_mode)
+        self.top_mode = self.stability.pop("top_mode")  # the next measurement's start
         self.dt = self.scene.mesh.dt_factor * self.dt_scale * self.stability["dt_limit"]
         # a chunk: one light pass, one trajectory sample, one steady check
         radians = self.scene.light.pass_interval_rad
@@ -110,7 +113,7 @@ class Simulation:
         self.spacing_at_measure = self.min_spacing(self.engine.positions())
 
     def _no_explicit_clock(self) -> None:
-        """A quasi-static run with implicit snaps takes no explicit step: no stability limit
+        """A solver that takes no explicit step (quasi-static, implicit snaps): no stability limit
         to measure (~0.2 s at rows 4), dt undefined (NaN; the summary says null)."""
         self.stability = {"dt_limit": None}
         self.dt = float("nan")

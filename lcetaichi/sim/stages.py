@@ -1,10 +1,12 @@
-"""The chunk loop of the explicit solver: a scene's stages run chunk by chunk (`chunks.chunk`),
-and the mechanics relaxed under a held cis field (`relax_mechanics`, the steady solver's step,
-`sim.steady`).  A scene with dynamics.solver = "quasistatic" runs `sim.quasistatic` instead.
+"""The one stage loop: a scene's stages run by its solver, with resume, progress, checkpoints,
+interrupts and the stage report; and the mechanics relaxed under a held cis field
+(`relax_mechanics`, the steady solver's step, `sim.steady`).
 
-The loops are generators that yield (steps, dt) where the engine must advance this strip:
-`drive` advances a strip on its own engine, a batch (`batch.run_batch`) advances many strips'
-requests in the same launches.
+`StageLoop.chunks` is a generator that yields (steps, dt) wherever the engine must advance this
+strip: `run_stages` (and `chunks.drive`) advances a strip on its own engine, a batch
+(`batch.run_batch`) advances many strips' requests in the same launches.  The solver
+(`sim.solver.Solver`: `sim.explicit`, `sim.quasistatic`) is picked here, from dynamics.solver,
+and nowhere else.
 """
 
 from __future__ import annotations
@@ -12,96 +14,133 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from lcetaichi.sim import checkpoint, quasistatic
+from lcetaichi.sim import checkpoint
 from lcetaichi.sim.chunks import DEFAULT_STEADY_RADIANS, chunk, drive, stage_end, stage_report
 from lcetaichi.sim.drivers import CIS_RAMP_RADIANS, make_driver, ramped_cis
+from lcetaichi.sim.explicit import ExplicitSolver
+from lcetaichi.sim.interrupts import Interrupted
+from lcetaichi.sim.quasistatic import QuasiStaticSolver
 from lcetaichi.sim.recorder import Recorder
 from lcetaichi.sim.simulation import Simulation
+from lcetaichi.sim.solver import Advance, Solver, StageRun
 
-# The stability limit is measured again whenever the shortest node spacing has shrunk by this
-# since the last measurement (and every simulation.RESTEP_RADIANS of the first mode).
-RESTEP_SHRINK = 0.03
+SOLVERS: dict[str, type[Solver]] = {"explicit": ExplicitSolver, "quasistatic": QuasiStaticSolver}
+
+
+def make_solver(sim: Simulation, recorder: Recorder, options=None) -> Solver:
+    """The scene's solver (dynamics.solver); `options`: its tuning (e.g. QuasiStaticOptions)."""
+    return SOLVERS[sim.scene.dynamics.solver](sim, recorder, options)
 
 
 # ---- the stages ---------------------------------------------------------------------------
 def run_stages(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict | None = None,
-               checkpoint_dir: Path | None = None) -> list[dict]:
+               checkpoint_dir: Path | None = None, options=None) -> list[dict]:
     """Run every stage of the scene (from a checkpoint's state when `resume` is given);
     returns one report per stage.  Raises RunError on a blow-up, after restoring the last good
-    state.  With `checkpoint_dir`, writes a checkpoint every output.checkpoint_steps steps."""
-    return drive(sim, stage_chunks(sim, recorder, on_chunk, resume, checkpoint_dir))
+    state.  With `checkpoint_dir`, writes checkpoints there (output.checkpoint_steps)."""
+    loop = StageLoop(sim, recorder, on_chunk, checkpoint_dir, options=options)
+    return drive(sim, loop.chunks(resume))
 
 
-def stage_chunks(sim: Simulation, recorder: Recorder, on_chunk=None, resume: dict | None = None,
-                 checkpoint_dir: Path | None = None):
-    """`run_stages` as a generator: it yields (steps, dt) where the engine must advance this
-    strip, and returns the stage reports."""
-    if sim.quasistatic:
-        return (yield from quasistatic.stage_chunks(sim, recorder, on_chunk, resume, checkpoint_dir))
-    eng = sim.engine
-    if resume is None:
-        first, reports = 0, []
-        initial = eng.chunk_report()
-        eng.raise_status(initial["status"])  # a flag raised while laying the state: the first chunk acts on it
-        recorder.sample(0, initial, force_snapshot=True)
-    else:
-        first, reports = int(resume["stage_index"]), list(resume["meta"]["reports"])
-    saver = _Checkpoints(sim, checkpoint_dir)
-    for k in range(first, len(sim.scene.stages)):
-        state = resume if k == first else None
-        reports.append((yield from _stage_chunks(sim, recorder, k, reports, on_chunk, state, saver)))
-    return reports
+class StageLoop:
+    """Every stage of one strip's scene, run by its solver.  on_chunk(sim, recorder): called
+    after every trajectory sample (the live outputs; its `stage_start(sim, k, t0_s, end_s)`, if
+    it has one, once a stage); checkpoint_dir: where checkpoints go (None: none); stop: a
+    `interrupts.StopRequest` acted on between two units of the solver's work; options: the
+    solver's tuning; solver: one built by the caller (default: `make_solver`)."""
+
+    def __init__(self, sim: Simulation, recorder: Recorder, on_chunk=None,
+                 checkpoint_dir: Path | None = None, stop=None, options=None,
+                 solver: Solver | None = None):
+        self.sim, self.recorder, self.on_chunk, self.stop = sim, recorder, on_chunk, stop
+        self.solver = solver if solver is not None else make_solver(sim, recorder, options)
+        self.checkpoints = Checkpoints(sim, recorder, checkpoint_dir)
+        self.reports: list[dict] = []
+
+    def chunks(self, resume: dict | None = None):
+        """The stages as a generator (yields (steps, dt), returns the stage reports)."""
+        sim = self.sim
+        if resume is None:
+            first = 0
+            self.solver.start_run(self.recorder)
+        else:
+            first, self.reports = int(resume["stage_index"]), list(resume["meta"]["reports"])
+        if self.stop is not None:
+            self.stop.armed = True
+        try:
+            for k in range(first, len(sim.scene.stages)):
+                self.reports.append((yield from self._stage(k, resume if k == first else None)))
+        finally:
+            if self.stop is not None:
+                self.stop.armed = False
+        return self.reports
+
+    def _stage(self, k: int, resume: dict | None):
+        """Stage k, unit by unit of the solver's work; returns its report."""
+        sim, solver = self.sim, self.solver
+        stage = sim.scene.stages[k]
+        driver = make_driver(sim, stage)
+        run = StageRun(k, stage, driver, sim.time_mech, float("nan"), self.on_chunk, sim.steps)
+        if resume is not None:
+            checkpoint.restore(sim, self.recorder, resume)
+            driver.set_state(checkpoint.driver_state(resume))
+            run.t0, run.steps0 = float(resume["stage_t0"]), int(resume["stage_steps0"])
+            solver.set_state(checkpoint.solver_state(resume), run)
+        else:
+            solver.start_stage(run)
+        run.end = stage_end(sim, stage, driver, run.t0)
+        if hasattr(self.on_chunk, "stage_start"):  # a progress display: the stage's clock
+            self.on_chunk.stage_start(sim, k, run.t0 / sim.mech_per_second, run.end / sim.mech_per_second)
+        wall0 = time.perf_counter()  # (a resumed stage's wall time counts from the resume)
+        while (outcome := (yield from solver.advance(run))) is Advance.GOING:
+            self._safe_point(run)
+        self.recorder.snapshot(k)
+        return {**stage_report(sim, k, stage, outcome is Advance.STEADY, wall0, run.steps0),
+                **solver.stage_fields()}
+
+    def _safe_point(self, run: StageRun) -> None:
+        """Between two units of work: stop here if a signal came (a checkpoint of this very
+        state first), or write the checkpoint that is due."""
+        if self.stop is not None and self.stop.requested:
+            saved = self.checkpoints.save(run, self.reports, self.solver)
+            raise Interrupted(self.stop.signum, time_s=self.sim.time,
+                              checkpoint_s=self.sim.time if saved else None)
+        if self.checkpoints.due(self.solver):
+            self.checkpoints.save(run, self.reports, self.solver)
 
 
-class _Checkpoints:
-    """Writes a checkpoint into `out_dir` (if any) every output.checkpoint_steps steps."""
+class Checkpoints:
+    """When a checkpoint is written (the one rule for every solver): every
+    output.checkpoint_steps of the solver's steps or output.checkpoint_wall_s of wall time,
+    whichever comes first, and at an interrupt; never with checkpoint_steps = 0 or no folder."""
 
-    def __init__(self, sim: Simulation, out_dir: Path | None):
-        self.out_dir, self.every = out_dir, sim.scene.output.checkpoint_steps
-        self.next = (sim.steps // self.every + 1) * self.every if self.every else None
+    def __init__(self, sim: Simulation, recorder: Recorder, out_dir: Path | None):
+        self.sim, self.recorder, self.out_dir = sim, recorder, out_dir
+        output = sim.scene.output
+        self.every, self.wall_s = output.checkpoint_steps, output.checkpoint_wall_s
+        self.steps_at = None  # the solver's steps at the last checkpoint (None: not yet counted)
+        self.wall_at = time.perf_counter()
 
-    def after_chunk(self, sim, recorder, stage: int, t0: float, reports: list, driver) -> None:
-        if self.out_dir is not None and self.next is not None and sim.steps >= self.next:
-            checkpoint.save(self.out_dir, sim, recorder, stage, t0, reports, driver)
-            self.next = (sim.steps // self.every + 1) * self.every
+    @property
+    def enabled(self) -> bool:
+        return self.out_dir is not None and self.every > 0
 
+    def due(self, solver: Solver) -> bool:
+        if not self.enabled:
+            return False
+        steps = solver.steps()
+        if self.steps_at is None:
+            self.steps_at = steps
+        return (steps - self.steps_at >= self.every
+                or (self.wall_s > 0 and time.perf_counter() - self.wall_at >= self.wall_s))
 
-def _stage_chunks(sim: Simulation, recorder: Recorder, k: int, reports: list, on_chunk,
-                  resume: dict | None, saver: _Checkpoints):
-    """Stage k, chunk by chunk (a generator, as stage_chunks); returns its report."""
-    stage = sim.scene.stages[k]
-    driver = make_driver(sim, stage)
-    t0 = sim.time_mech
-    if resume is not None:
-        checkpoint.restore(sim, recorder, resume)
-        driver.set_state(checkpoint.driver_state(resume))
-        t0 = float(resume["stage_t0"])
-    elif k > 0:
-        sim.update_time_step()
-    end = stage_end(sim, stage, driver, t0)
-    if hasattr(on_chunk, "stage_start"):  # a progress display: the stage's clock, once a stage
-        on_chunk.stage_start(sim, k, t0 / sim.mech_per_second, end / sim.mech_per_second)
-    wall_stage, steps_stage = time.perf_counter(), sim.steps
-    reached = False
-    while sim.time_mech < end - 0.5 * sim.dt:
-        n = min(sim.record_steps, max(1, int(round((end - sim.time_mech) / sim.dt))))
-        rep = yield from chunk(sim, n, lambda: driver.before_chunk(sim.time_mech - t0, n * sim.dt),
-                               retry=True, on_fail=lambda: recorder.snapshot(k))
-        if rep is None:  # blew up, retried with a smaller step
-            continue
-        recorder.sample(k, rep)
-        if on_chunk is not None:
-            on_chunk(sim, recorder)
-        if (stage.duration is None and driver.steady()
-                and sim.mechanically_steady(rep["energy_kinetic"], rep["max_free_force"] / sim.stress_scale)):
-            reached = True
-            break
-        if (sim.chunks % sim.restep_chunks == 0
-                or rep["min_spacing"] < (1.0 - RESTEP_SHRINK) * sim.spacing_at_measure):
-            sim.update_time_step()
-        saver.after_chunk(sim, recorder, k, t0, reports, driver)
-    recorder.snapshot(k)
-    return stage_report(sim, k, stage, reached, wall_stage, steps_stage)
+    def save(self, run: StageRun, reports: list, solver: Solver) -> bool:
+        """Write one now (if checkpoints are on); whether one was written."""
+        if not self.enabled:
+            return False
+        checkpoint.save(self.out_dir, self.sim, self.recorder, run, reports, solver)
+        self.steps_at, self.wall_at = solver.steps(), time.perf_counter()
+        return True
 
 
 # ---- the held-cis relaxation ----------------------------------------------------------------

@@ -1,7 +1,7 @@
 """The quasi-static steady state of a strip under constant light: a fixed point of the exact
 steady light (`LightModel.compute_steady`) and the mechanics relaxed with that cis field held
-(`stages.relax_mechanics`).  What the `free-strip` command computes (run.freestrip); scenes use
-the time-resolved path (run.drivers.LightDriver) instead.
+(`stages.relax_mechanics`).  What the `free-strip` command computes (sim.freestrip); scenes use
+the time-resolved path (sim.drivers.LightDriver) instead.
 """
 
 from __future__ import annotations

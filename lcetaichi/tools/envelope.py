@@ -149,12 +149,13 @@ def min_det_f(traj, index: int = -1) -> float:
 
 def check_outputs(out: Path) -> dict:
     """The physical checks on a run's summary.json and trajectory.npz."""
+    from lcetaichi.io.results import SUMMARY_FILE, TRAJECTORY_FILE
     problems = []
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((out / SUMMARY_FILE).read_text())
     bad = _finite_json({k: v for k, v in summary.items() if k != "scene"})
     if bad:
         problems.append("non-finite in summary.json: " + ", ".join(bad[:4]))
-    traj = np.load(out / "trajectory.npz")
+    traj = np.load(out / TRAJECTORY_FILE)
     for key in traj.files:
         a = traj[key]
         if a.dtype.kind == "f" and not np.all(np.isfinite(a)):

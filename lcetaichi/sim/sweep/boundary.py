@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from lcetaichi import __version__
+from lcetaichi.version import __version__
 from lcetaichi.args import ArgumentError, parse_number, parse_range
 from lcetaichi.scene.overrides import toml_value
 from lcetaichi.sim.sweep.definition import SweepDefinition, load_definition, value_text
@@ -300,9 +300,9 @@ def value_line(entry: dict, key: str, unit: str = "") -> str:
         return f"{head} {entry['status']}"
     parts = []
     for c in entry["crossings"]:
-        a, b = _threshold._bracket_text(c["low"], c["high"])
-        parts.append(f"{a} < {key} < {b}{u} ({_threshold.outcome_text(_threshold._from_json(c['below']))}"
-                     f" -> {_threshold.outcome_text(_threshold._from_json(c['above']))})")
+        a, b = _threshold.bracket_text(c["low"], c["high"])
+        parts.append(f"{a} < {key} < {b}{u} ({_threshold.outcome_text(_threshold.from_json(c['below']))}"
+                     f" -> {_threshold.outcome_text(_threshold.from_json(c['above']))})")
     n = len(parts)
     text = f"{head} {n} crossing{'' if n == 1 else 's'}" + (": " + "; ".join(parts) if parts else "")
     extra = [f"{entry['failed']} failed"] if entry["failed"] else []
@@ -312,11 +312,11 @@ def value_line(entry: dict, key: str, unit: str = "") -> str:
 
 def cmd_across(args: argparse.Namespace) -> int:
     """``lcetaichi threshold SCENE --vary KEY --range A:B ... --across KEY2=A2:B2:STEP``."""
-    a, b, n, tol, workers, threads = _threshold._search_options(args)
+    a, b, n, tol, workers, threads = _threshold.search_options(args)
     across, values = parse_across(args.across)
-    defn, integer = _threshold._definition(args, a, b)
+    defn, integer = _threshold.search_definition(args, a, b)
     key = defn.keys[0]
-    value = _threshold._value_at(defn.base_scene or {}, across)  # None: unset, or no such key
+    value = _threshold.value_at(defn.base_scene or {}, across)  # None: unset, or no such key
     if value is not None and (not isinstance(value, (int, float)) or isinstance(value, bool)):
         raise SweepError(f"--across {across}: not a number in the scene ({value_text(value)}): "
                          f"a boundary is traced across a numeric key")
@@ -328,7 +328,7 @@ def cmd_across(args: argparse.Namespace) -> int:
     leaf = across.rsplit(".", 1)[-1]
     out = (Path(args.out) if args.out
            else _threshold.DEFAULT_ROOT / f"{defn.scene.stem}_{key}_across_{leaf}")
-    unit = _threshold._unit(key)
+    unit = _threshold.key_unit(key)
     if not args.quiet:
         print(f"threshold: {key} from {value_text(a)} to {value_text(b)} across {across} = "
               f"{value_text(values[0])} .. {value_text(values[-1])} ({len(values)} values) on "
@@ -360,7 +360,7 @@ def cmd_across(args: argparse.Namespace) -> int:
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    return _threshold._cmd_threshold(args) if args.across is None else cmd_across(args)
+    return _threshold.cmd_threshold(args) if args.across is None else cmd_across(args)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from lcetaichi import __version__
+from lcetaichi.version import __version__
 from lcetaichi.args import one_line
 from lcetaichi.scene.overrides import toml_value
 from lcetaichi.sim.sweep.grid import Axis, SweepError, check_key, parse_axis, parse_values

@@ -204,9 +204,10 @@ def _run_points(points: list[dict]) -> list[dict]:
 
 
 def _checkpoint_matches(out: Path, scene) -> bool:
+    from lcetaichi.io.results import CHECKPOINT_FILE
     from lcetaichi.sim import checkpoint
 
-    if not (out / checkpoint.FILENAME).exists():
+    if not (out / CHECKPOINT_FILE).exists():
         return False
     try:
         checkpoint.load(out, scene)

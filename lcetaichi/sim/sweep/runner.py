@@ -73,7 +73,7 @@ def _prepare_folder(out: Path, defn: SweepDefinition, resume: bool, force: bool)
             raise SweepError(f"nothing to resume in {out}: no {SWEEP_FILE}")
         old = {k: meta["definition"].get(k) for k in RESUME_FIELDS}
         new = {k: defn.to_dict()[k] for k in RESUME_FIELDS}
-        new = json.loads(json.dumps(output._json_safe(new)))  # as sweep.json holds it
+        new = json.loads(json.dumps(output.json_safe(new)))  # as sweep.json holds it
         diff = [k for k in RESUME_FIELDS if old[k] != new[k]]
         if diff:
             what = ", ".join("the scene's content" if k == "base_scene" else k for k in diff)

@@ -37,8 +37,9 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Hashable, Sequence
 
-from lcetaichi import __version__
+from lcetaichi.version import __version__
 from lcetaichi.args import PRESET_HELP, ArgumentError, parse_number, parse_range
+from lcetaichi.io.results import SUMMARY_FILE
 from lcetaichi.scene.overrides import toml_value
 from lcetaichi.sim.sweep.definition import (Point, SweepDefinition, base_overrides,
                                             load_definition, value_text)
@@ -142,7 +143,7 @@ def _outcome_json(outcome: tuple | None) -> dict | None:
 def _snap_after_light(out_dir: Path) -> float | None:
     """The run's snap time after light-on, from its summary.json (None: no snap, no file)."""
     try:
-        return json.loads((out_dir / "summary.json").read_text()).get("snap_time_after_light_s")
+        return json.loads((out_dir / SUMMARY_FILE).read_text()).get("snap_time_after_light_s")
     except (OSError, ValueError):
         return None
 
@@ -286,7 +287,7 @@ def _coarse_values(lo: float, hi: float, n: int, integer: bool) -> list:
 # The command
 
 
-def _value_at(raw: Any, key: str) -> Any:
+def value_at(raw: Any, key: str) -> Any:
     """The value at dotted ``key`` in a scene's raw dict, or None."""
     node = raw
     for part in key.split("."):
@@ -299,7 +300,7 @@ def _value_at(raw: Any, key: str) -> Any:
     return node
 
 
-def _unit(key: str) -> str:
+def key_unit(key: str) -> str:
     """The scene-file unit of ``key`` as its schema names it ("" when it has none)."""
     from lcetaichi.scene.schema import SCHEMA, STAGE_KEYS
 
@@ -346,7 +347,7 @@ def _read_range(text: str, coarse: int | None) -> tuple[Any, Any, int]:
     return a, b, n
 
 
-def _definition(args: argparse.Namespace, a, b) -> tuple[SweepDefinition, bool]:
+def search_definition(args: argparse.Namespace, a, b) -> tuple[SweepDefinition, bool]:
     """The search's sweep definition (the scene, preset and sets checked, and KEY at A and B,
     before any Taichi start) and whether KEY is an integer key."""
     from lcetaichi.scene.schema import load_scene
@@ -361,14 +362,14 @@ def _definition(args: argparse.Namespace, a, b) -> tuple[SweepDefinition, bool]:
                            arch=args.arch, option="--vary")
     raw = load_scene(defn.scene, base_overrides(defn.preset, False, defn.sets)
                      + [f"{key}={toml_value(a)}"]).raw
-    value = _value_at(raw, key)
+    value = value_at(raw, key)
     if not isinstance(value, (int, float)) or isinstance(value, bool):
         raise SweepError(f"--vary {key}: not a number in the scene ({value_text(value)}): "
                          f"a threshold varies a numeric key")
     return defn, isinstance(value, int)
 
 
-def _bracket_text(lo: float, hi: float) -> tuple[str, str]:
+def bracket_text(lo: float, hi: float) -> tuple[str, str]:
     """``lo`` and ``hi`` to 4 significant figures (more when those would read the same)."""
     for digits in range(4, 17):
         a, b = f"{lo:.{digits}g}", f"{hi:.{digits}g}"
@@ -385,22 +386,22 @@ def report(record: dict, unit: str = "") -> str:
             f"{len(found)} crossing{'' if len(found) == 1 else 's'} in {n} runs, "
             f"{record['wall_s']:.1f} s")
     if not found:
-        outcomes = sorted({outcome_text(_from_json(p["outcome"])) for p in record["points"]})
+        outcomes = sorted({outcome_text(from_json(p["outcome"])) for p in record["points"]})
         return head + f"; every run: {' / '.join(outcomes)}"
     lines = [head]
     for c in found:
-        a, b = _bracket_text(c["low"], c["high"])
+        a, b = bracket_text(c["low"], c["high"])
         lines.append(f"  {a} < {key} < {b}{f' {unit}' if unit else ''}: "
-                     f"{outcome_text(_from_json(c['below']))} -> "
-                     f"{outcome_text(_from_json(c['above']))}")
+                     f"{outcome_text(from_json(c['below']))} -> "
+                     f"{outcome_text(from_json(c['above']))}")
     return "\n".join(lines)
 
 
-def _from_json(outcome: dict | None) -> tuple | None:
+def from_json(outcome: dict | None) -> tuple | None:
     return None if outcome is None else (outcome["snapped"], outcome["final_state"])
 
 
-def _search_options(args: argparse.Namespace) -> tuple[Any, Any, int, float | None, int, int | None]:
+def search_options(args: argparse.Namespace) -> tuple[Any, Any, int, float | None, int, int | None]:
     """The command's numbers, read and checked: (A, B, coarse values, tol or None, workers,
     threads or None)."""
     coarse = _count(args.coarse, "--coarse", None, 2)
@@ -416,9 +417,9 @@ def _search_options(args: argparse.Namespace) -> tuple[Any, Any, int, float | No
     return a, b, n, tol, workers, threads
 
 
-def _cmd_threshold(args: argparse.Namespace) -> int:
-    a, b, n, tol, workers, threads = _search_options(args)
-    defn, integer = _definition(args, a, b)
+def cmd_threshold(args: argparse.Namespace) -> int:
+    a, b, n, tol, workers, threads = search_options(args)
+    defn, integer = search_definition(args, a, b)
     key = defn.keys[0]
     out = Path(args.out) if args.out else DEFAULT_ROOT / f"{defn.scene.stem}_{key}"
     if not args.quiet:
@@ -433,7 +434,7 @@ def _cmd_threshold(args: argparse.Namespace) -> int:
         print(f"threshold: interrupted; the points that ran are in {out / THRESHOLD_FILE}",
               file=sys.stderr)
         raise
-    print(report(record, _unit(key)))
+    print(report(record, key_unit(key)))
     if record["failed"]:
         print(f"threshold: {record['failed']} run(s) failed (their errors are in "
               f"{out / THRESHOLD_FILE})", file=sys.stderr)
@@ -481,5 +482,5 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "same search are still reused)")
     p.add_argument("--arch", choices=("cpu", "gpu"), default="cpu", help="Taichi backend (cpu)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.set_defaults(func=_cmd_threshold)
+    p.set_defaults(func=cmd_threshold)
     return p
