@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from lcetaichi import backend
 from lcetaichi.sim.batch import batch_key, group_scenes, run_batch
 from lcetaichi.fe.engine import Engine
 from lcetaichi.fe.material import MaterialParams
@@ -33,7 +34,6 @@ def test_batched_engine_steps_each_strip_as_it_would_alone(cpu64, serial):
     S = 3
     work = {0: (40, 2e-9), 1: (25, 3e-9), 2: (0, 0.0)}  # strip 2 waits
     batch = Engine(mesh, mat, strips=S)
-    singles = []
     for b in range(S):
         x, v, cis = _strip_state(mesh, b)
         view = batch.strip(b)
@@ -41,16 +41,19 @@ def test_batched_engine_steps_each_strip_as_it_would_alone(cpu64, serial):
         view.set_cis(cis)
         view.set_prescribed(clamp)
         view.compute_forces()
-        one = Engine(mesh, mat)
+    batch.set_mass_damping(1e4)
+    batch.advance_strips(work, serial=serial)
+    # each strip alone, one after the other on one single-strip engine (a second Engine in a
+    # runtime compiles its kernels afresh: one is enough)
+    one = Engine(mesh, mat)
+    one.set_mass_damping(1e4)
+    for b in range(S):
+        x, v, cis = _strip_state(mesh, b)
         one.set_positions(x, v)
         one.set_cis(cis)
         one.set_prescribed(clamp)
         one.compute_forces()
-        singles.append(one)
-    for eng in (batch, *singles):
-        eng.set_mass_damping(1e4)
-    batch.advance_strips(work, serial=serial)
-    for b, one in enumerate(singles):
+        one.dissipated = 0.0
         n, dt = work[b]
         if n:
             one.advance(n, dt, serial=serial)
@@ -100,6 +103,7 @@ def test_batched_runs_equal_the_runs_one_at_a_time(cpu64, tmp_path):
     assert [s["batch"]["index"] for s in summaries] == [0, 1, 2]
     assert all(s["status"] == "completed" and s["batch"]["strips"] == 3 for s in summaries)
     for b, scene in enumerate(scenes):
+        backend.fresh("cpu", 64)  # each run's kernels from the offline cache, as a sweep point's
         run_scene(scene, tmp_path / f"alone{b}", quiet=True)
         _same_run(tmp_path / f"batch{b}", tmp_path / f"alone{b}")
     # the strips did different things (the test compares something)
@@ -113,6 +117,7 @@ def test_a_strip_that_blows_up_fails_alone(cpu64, tmp_path):
         summaries = run_batch([bad, good], [tmp_path / "bad", tmp_path / "good"], quiet=True)
     assert summaries[0]["status"] == "failed" and "mesh.dt_factor" in summaries[0]["message"]
     assert summaries[1]["status"] == "completed"
+    backend.fresh("cpu", 64)
     run_scene(good, tmp_path / "alone", quiet=True)
     _same_run(tmp_path / "good", tmp_path / "alone")
     traj = np.load(tmp_path / "bad" / "trajectory.npz")

@@ -344,6 +344,7 @@ def test_time_resolved_free_strip_is_quasi_static():
             "mesh": {"rows": 2}, "light": {"time_scale": R},
             "stages": [{"intensity_mW_cm2": 40.0, "duration": 0.5}],
         })
+        backend.fresh("cpu", 64)  # each Simulation's kernels from the offline cache
         sim = Simulation(scene)
         run_stages(sim, Recorder(sim, 2))
         kappa[R] = measure.curvature(sim.mesh, sim.engine.positions())[0]

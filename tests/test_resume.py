@@ -39,9 +39,8 @@ def test_kill_and_resume_reproduces_the_uninterrupted_run(tmp_path):
     scene = tmp_path / "resume.toml"
     scene.write_text(SCENE)
     full, killed = tmp_path / "full", tmp_path / "killed"
+    # the uninterrupted run goes on beside the one that is killed and resumed (two cores)
     ref = lcetaichi("run", str(scene), "--out", str(full))
-    assert ref.wait(timeout=600) == 0, ref.stderr.read()
-
     proc = lcetaichi("run", str(scene), "--out", str(killed))
     ckpt = killed / "checkpoint.npz"
     deadline = time.time() + 300
@@ -59,11 +58,14 @@ def test_kill_and_resume_reproduces_the_uninterrupted_run(tmp_path):
 
     res = lcetaichi("run", str(scene), "--resume", str(killed))
     assert res.wait(timeout=600) == 0, res.stderr.read()
+    assert ref.wait(timeout=600) == 0, ref.stderr.read()
     a, b = np.load(full / "trajectory.npz"), np.load(killed / "trajectory.npz")
     for key in ("time", "mid_x", "mid_y", "energy_elastic", "energy_dissipated", "snap_x", "snap_cis"):
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)  # bit-identical on the CPU
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (full, killed))
     assert sa["mid_deflection_um"] == sb["mid_deflection_um"] and sa["steps"] == sb["steps"]
+    # a resumed stage's report counts its steps from the stage start, not from the resume
+    assert [st["steps"] for st in sa["stages"]] == [st["steps"] for st in sb["stages"]]
     assert not (killed / "checkpoint.npz").exists()
 
 

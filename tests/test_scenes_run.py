@@ -46,7 +46,7 @@ def expected_at_tiny_size(scene):
     return scene.strip.initial, f"a {scene.strip.boundary} strip keeps its initial state over a few ms"
 
 
-# The tiny runs in a few fresh interpreters, 7 scenes each, each on a fresh Taichi runtime:
+# The tiny runs in two fresh interpreters side by side, each scene on a fresh Taichi runtime:
 # Taichi's offline cache keys a kernel by the SNode ids of its fields, which only grow within
 # one runtime, so a second Engine in the same runtime compiles every kernel anew (~11 s for a
 # tiny run against ~3 s from the cache; see tests/conftest.py).
@@ -69,11 +69,12 @@ def tiny_runs(tmp_path_factory):
     """{scene path: (run folder, the runs' stderr)} of every shipped scene at its tiny size."""
     root = tmp_path_factory.mktemp("tiny")
     jobs = [(str(p), tiny(p), str(root / p.stem)) for p in SCENES]
-    stderr = ""
-    for k in range(0, len(jobs), 7):
-        proc = subprocess.run([sys.executable, "-c", TINY_RUNS, json.dumps(jobs[k:k + 7])],
-                              cwd=ROOT, capture_output=True, text=True, timeout=1200)
-        stderr += proc.stderr
+    # two interpreters at a time (the runs are short: mostly one core's Python each)
+    half = (len(jobs) + 1) // 2
+    procs = [subprocess.Popen([sys.executable, "-c", TINY_RUNS, json.dumps(part)], cwd=ROOT,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for part in (jobs[:half], jobs[half:])]
+    stderr = "".join(proc.communicate(timeout=1200)[1] for proc in procs)
     return {p: (root / p.stem, stderr) for p in SCENES}
 
 

@@ -157,7 +157,7 @@ def test_snap_gif_has_twelve_frames_in_transit(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "lcetaichi", "run", str(ROOT / "scenes/aperture-200um-150mW.toml"),
          "--preset", "draft", "--out", str(out), "--set", "stages.1.duration=0.6",
-         "--set", "stages.2.duration=0.02", "--set", "output.frames=30"],
+         "--set", "stages.2.duration=0.02", "--set", "output.frames=0"],  # drawn below, once
         capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr
     assert "lcetaichi: note: output.snapshots = 40: kept" in proc.stderr
@@ -166,7 +166,7 @@ def test_snap_gif_has_twelve_frames_in_transit(tmp_path):
     with np.load(out / "trajectory.npz") as a:
         interval = transit_interval(a["time"], a["mid_deflection"], summary["snap_time_s"])
         snap_time = a["snap_time"]
-    written = render.render_run(out)
+    written = render.render_run(out, frames=30)
     gif = iio.imread(out / "run.gif", index=None)
     assert len(gif) == len(written["indices"]) <= 30
     moving = in_transit(snap_time[written["indices"]], interval)

@@ -6,6 +6,7 @@ import functools
 import numpy as np
 import pytest
 
+from lcetaichi import backend
 from lcetaichi.fe import measure
 from lcetaichi.analytic.elastica import clamped_elastica, pinned_elastica
 from lcetaichi.tools.statics import (beam_theory_curvature, clamped, extensible_elastica_deflection, free_strip,
@@ -35,7 +36,8 @@ def test_uniform_isomerization_gives_calibrated_deformation(director, length, th
 def clamped_deflection(prestrain, rows=4):
     """Mid-span deflection [m, positive down] of the relaxed dark clamped strip (cached: the
     convergence test reuses the runs of the elastica test)."""
-    sim, x = relax(clamped(prestrain, rows=rows))
+    backend.fresh("cpu", 64)  # several in one test: each one's kernels from the offline cache
+    sim, x = relax(clamped(prestrain, rows=rows, solver="quasistatic"))
     return -measure.midspan_deflection(sim.mesh, x)
 
 
@@ -51,7 +53,7 @@ def test_dark_clamped_strip_buckles_to_the_elastica(prestrain):
 
 @pytest.mark.slow
 def test_pinned_strip_buckles_to_the_pinned_elastica():
-    sim, x = relax(clamped(0.1, boundary="pinned"))
+    sim, x = relax(clamped(0.1, boundary="pinned", solver="quasistatic"))
     fe = -measure.midspan_deflection(sim.mesh, x)
     exact = extensible_elastica_deflection(0.1, elastica=pinned_elastica)
     assert fe == pytest.approx(exact, rel=0.02), f"FE {fe * 1e6:.2f} um, elastica {exact * 1e6:.2f} um"
@@ -68,16 +70,19 @@ def test_buckling_converges_with_refinement():
 
 @pytest.mark.slow
 def test_up_and_down_are_mirror_images_with_equal_energy():
-    sims = {s: relax(clamped(0.3, initial=s, rows=2)) for s in ("up", "down")}
-    (su, xu), (sd, xd) = sims["up"], sims["down"]
-    h = su.mesh.thickness
+    states = {}
+    for side in ("up", "down"):
+        backend.fresh("cpu", 64)
+        sim, x = relax(clamped(0.3, initial=side, rows=2, solver="quasistatic"))
+        states[side] = (sim.mesh, x, sim.engine.energies())
+    (mesh, xu, eu), (_, xd, ed) = states["up"], states["down"]
+    h = mesh.thickness
     # mirror about the clamp line y = h/2 maps node (i, j) of one to node (i, 2ny - j) of the other
-    gx, gy = su.mesh.grid_shape
-    mirror = np.array([su.mesh.node(i, gy - 1 - j) for j in range(gy) for i in range(gx)])
+    gx, gy = mesh.grid_shape
+    mirror = np.array([mesh.node(i, gy - 1 - j) for j in range(gy) for i in range(gx)])
     xd_m = xd[mirror].copy()
     xd_m[:, 1] = h - xd_m[:, 1]
     assert np.abs(xu - xd_m).max() < 1e-3 * h
-    eu, ed = su.engine.energies(), sd.engine.energies()
     assert eu["energy_elastic"] == pytest.approx(ed["energy_elastic"], rel=1e-4)
 
 

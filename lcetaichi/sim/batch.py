@@ -95,7 +95,7 @@ def run_batch(scenes, out_dirs, arch: str = "cpu", force: bool = False,
         prepare_out_dir(out, scene, force)
     wall0 = time.perf_counter()
     first = scenes[0]
-    backend.ensure(arch, first.mesh.float_bits)
+    backend.fresh(arch, first.mesh.float_bits)  # as run_scene: kernels from the offline cache
     mesh, material = strip_model(first)
     engine = Engine(mesh, material, mass_scaling=first.dynamics.mass_scaling, strips=len(scenes))
     strips = []

@@ -33,13 +33,10 @@ def save(out_dir: Path, sim, recorder, run, reports: list, solver) -> None:
         "node_x": eng.positions(), "node_v": eng.velocities(),
         "node_f": eng.nodal_forces(), "node_cis": eng.cis(),
         "dissipated": np.array(eng.dissipated),
-        "time_mech": np.array(sim.time_mech), "steps": np.array(sim.steps),
-        "chunks": np.array(sim.chunks), "dt_scale": np.array(sim.dt_scale), "spacing_at_measure": np.array(sim.spacing_at_measure),
-        "dt": np.array(sim.dt), "record_steps": np.array(sim.record_steps), "stage_index": np.array(run.index), "stage_t0": np.array(run.t0),
+        **sim.get_state(),  # the clocks and the time step (time_mech, steps, dt, ...)
+        "stage_index": np.array(run.index), "stage_t0": np.array(run.t0),
         "stage_steps0": np.array(run.steps0),
         "recorder_every": np.array(recorder.every), "recorder_count": np.array(recorder.count),
-        # the Lanczos start of the next time-step measurement (the same dt after a resume)
-        "top_mode": np.zeros(0) if sim.top_mode is None else sim.top_mode,
     }
     for name in _SERIES:
         arrays["traj_" + name] = np.array(getattr(tr, name))
@@ -74,15 +71,7 @@ def restore(sim, recorder, state: dict) -> None:
     eng, tr = sim.engine, recorder.traj
     eng.set_state(state["node_x"], state["node_v"], state["node_cis"], state["node_f"],
                   float(state["dissipated"]))
-    sim.time_mech = float(state["time_mech"])
-    sim.steps = int(state["steps"])
-    sim.chunks = int(state["chunks"])
-    sim.dt_scale = float(state["dt_scale"])
-    sim.spacing_at_measure = float(state["spacing_at_measure"])
-    sim.dt = float(state["dt"])
-    sim.stability = state["meta"]["stability"]
-    sim.record_steps = int(state["record_steps"])
-    sim.top_mode = state["top_mode"].copy() if state["top_mode"].size else None
+    sim.set_state(state, state["meta"]["stability"])
     recorder.every = int(state["recorder_every"])
     recorder.count = int(state["recorder_count"])
     for name in _SERIES:

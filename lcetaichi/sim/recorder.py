@@ -216,11 +216,13 @@ class Recorder:
         """trajectory.npz: every series of the Trajectory (its stage indices as int32), the
         mid-span deflection and the mesh (io.results documents each array)."""
         tr, mesh = self.traj, self.sim.mesh
-        series = {f.name: np.array(getattr(tr, f.name), dtype=np.int32 if f.name in INDEX_SERIES else None)
-                  for f in fields(Trajectory)}
-        return dict(
-            **series, mid_deflection=np.array(tr.mid_y) - 0.5 * mesh.thickness,
-            node_X=mesh.node_X, elem_nodes=mesh.elem_nodes,
-            grid_shape=np.array(mesh.grid_shape), mid_surface=mesh.mid_surface,
-            midspan_node=np.array(mesh.midspan_node),
-        )
+        out = {}
+        for f in fields(Trajectory):  # in the file's order (the `units` entry lists them so)
+            if f.name == "stability_time":
+                out.update(node_X=mesh.node_X, elem_nodes=mesh.elem_nodes,
+                           grid_shape=np.array(mesh.grid_shape), mid_surface=mesh.mid_surface,
+                           midspan_node=np.array(mesh.midspan_node))
+            out[f.name] = np.array(getattr(tr, f.name), dtype=np.int32 if f.name in INDEX_SERIES else None)
+            if f.name == "mid_y":
+                out["mid_deflection"] = out["mid_y"] - 0.5 * mesh.thickness
+        return out

@@ -279,7 +279,10 @@ def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: boo
     Ctrl-C or SIGTERM (from the main thread) stops the run at the solver's next safe point:
     a checkpoint of the state there, the summary (status "interrupted", interrupted_at_s,
     checkpoint_time_s) and the trajectory are written, no frames unless render_interrupted,
-    and `RunInterrupted` is raised."""
+    and `RunInterrupted` is raised.
+
+    Taichi is started for the scene's precision, and restarted when its runtime already holds
+    fields (a run before this one in the process): fields built before the call are released."""
     out_dir = Path(out_dir)
     started = datetime.now(timezone.utc)
     state = checkpoint.load(out_dir, scene) if resume else None
@@ -297,7 +300,9 @@ def _run(scene, out_dir: Path, arch: str, quiet: bool, state, preset, command, s
     if not quiet:
         from lcetaichi.sim.progress import Progress
         progress = Progress(scene)
-    backend.ensure(arch, scene.mesh.float_bits)
+    # a runtime that holds fields (an earlier run in this process) is restarted: the run's
+    # kernels then come from the offline cache instead of compiling afresh (backend.fresh)
+    backend.fresh(arch, scene.mesh.float_bits)
     made = make_provenance(preset, command, resumed=state is not None, started=started)
     if progress is not None:
         progress.compiling()

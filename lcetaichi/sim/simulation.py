@@ -114,7 +114,8 @@ class Simulation:
 
     def _no_explicit_clock(self) -> None:
         """A solver that takes no explicit step (quasi-static, implicit snaps): no stability limit
-        to measure (~0.2 s at rows 4), dt undefined (NaN; the summary says null)."""
+        to measure (a Lanczos iteration of force passes), dt undefined (NaN; the summary says
+        null)."""
         self.stability = {"dt_limit": None}
         self.dt = float("nan")
         self.record_steps = self.restep_chunks = 1
@@ -127,6 +128,28 @@ class Simulation:
         along = np.hypot(*np.diff(g, axis=1).reshape(-1, 2).T).min()
         across = np.hypot(*np.diff(g, axis=0).reshape(-1, 2).T).min()
         return float(min(along, across))
+
+    # ---- checkpoints -------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """The clocks, step counts and time step as arrays (a checkpoint's): top_mode is the
+        Lanczos start of the next time-step measurement (the same dt after a resume)."""
+        return {"time_mech": np.array(self.time_mech), "steps": np.array(self.steps),
+                "chunks": np.array(self.chunks), "dt_scale": np.array(self.dt_scale),
+                "spacing_at_measure": np.array(self.spacing_at_measure), "dt": np.array(self.dt),
+                "record_steps": np.array(self.record_steps),
+                "top_mode": np.zeros(0) if self.top_mode is None else self.top_mode}
+
+    def set_state(self, state: dict, stability: dict) -> None:
+        """Back to get_state's state; `stability`: the last measurement's figures."""
+        self.time_mech = float(state["time_mech"])
+        self.steps = int(state["steps"])
+        self.chunks = int(state["chunks"])
+        self.dt_scale = float(state["dt_scale"])
+        self.spacing_at_measure = float(state["spacing_at_measure"])
+        self.dt = float(state["dt"])
+        self.stability = stability
+        self.record_steps = int(state["record_steps"])
+        self.top_mode = state["top_mode"].copy() if state["top_mode"].size else None
 
     @property
     def time(self) -> float:

@@ -37,9 +37,13 @@ def beam_theory_curvature(bottom, top, thickness, mat=MAT):
     return per_cis * (top - bottom) / thickness
 
 
-def clamped(prestrain, initial="down", rows=4, tol=1e-6, boundary="clamped"):
+def clamped(prestrain, initial="down", rows=4, tol=1e-6, boundary="clamped", solver="explicit"):
+    """A dark held strip relaxed until steady: by the explicit dynamics (its steady test at
+    `tol`) or, with solver = "quasistatic", as one Newton equilibrium (the same state, found in a
+    fraction of the time)."""
     return {"name": "t", "strip": {"prestrain": prestrain, "initial": initial, "boundary": boundary},
-            "mesh": {"rows": rows}, "dynamics": {"steady_tolerance": tol}, "stages": [{}]}
+            "mesh": {"rows": rows}, "dynamics": {"steady_tolerance": tol, "solver": solver},
+            "stages": [{}]}
 
 
 def extensible_elastica_deflection(prestrain, mat=MAT, length=1e-3, thickness=30e-6,
