@@ -26,7 +26,8 @@ def test_cli_run_writes_summary_and_trajectory(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "lcetaichi", "run", str(ROOT / "scenes" / "free-uniform-cis.toml"),
-         "--out", str(out), "--set", "strip.length_um=120"],
+         "--out", str(out), "--set", "strip.length_um=120", "--set", "mesh.rows=1",
+         "--set", "output.render=false"],  # frames: test_scenes_run.py::test_cli_run_with_rendering
         capture_output=True, text=True, cwd=tmp_path, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())

@@ -1,13 +1,12 @@
 """What `lcetaichi run` shows at the terminal and leaves on disk: progress lines (piped) and
---quiet, the snap line, Ctrl-C / SIGTERM with a resume hint, a finished run not silently
-overwritten (and --force clearing what it left), and the summary's provenance."""
+--quiet, the snap line, a finished run not silently overwritten (and --force clearing what it
+left), and the summary's provenance.  (Ctrl-C / SIGTERM and their resume hint:
+tests/test_interrupts.py.)"""
 
 import io
 import json
 import os
 import re
-import shlex
-import signal
 import subprocess
 import sys
 import time
@@ -19,7 +18,7 @@ import pytest
 
 from lcetaichi import __version__
 from lcetaichi.errors import RunError
-from lcetaichi.scene.schema import load_scene, scene_from_dict
+from lcetaichi.scene.schema import scene_from_dict
 from lcetaichi.sim import runner
 from lcetaichi.sim.progress import Progress, stage_label
 
@@ -42,23 +41,6 @@ duration = 0.02
 [[stages]]
 duration = 0.06
 cis_fraction = {bottom = 1.0, top = 0.0}
-"""
-# tests/test_resume.py's strip, with checkpoints often and a long second stage (it is killed)
-LONG_SCENE = """
-name = "term-long"
-[strip]
-length_um = 300.0
-prestrain = 0.1
-[mesh]
-rows = 2
-[output]
-checkpoint_steps = 20000
-render = false
-[[stages]]
-duration = 0.5
-[[stages]]
-duration = 20.0
-cis_fraction = {bottom = 0.05, top = 0.0}
 """
 
 
@@ -134,44 +116,8 @@ def test_progress_refusal_force_and_provenance(tmp_path):
     assert json.loads((out / "summary.json").read_text())["status"] == "completed"
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_a_signal_leaves_an_interrupted_summary_and_a_resume_hint(tmp_path, signum):
-    scene = tmp_path / "long.toml"
-    scene.write_text(LONG_SCENE)
-    out = tmp_path / "run"
-    sets = ["--set", "strip.prestrain=0.1"]
-    # a shell's background job inherits SIGINT ignored; a user's terminal does not
-    proc = lcetaichi("run", scene, "--out", out, *sets,
-                     preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    deadline = time.time() + 300
-    while time.time() < deadline and proc.poll() is None and not (out / "checkpoint.npz").exists():
-        time.sleep(0.05)
-    assert proc.poll() is None, "the run ended before the signal"
-    proc.send_signal(signum)
-    code, err = finish(proc, timeout=120)
-    assert code == 128 + signum, err  # 130 for SIGINT, 143 for SIGTERM
-    assert "Traceback" not in err
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "interrupted"
-    assert summary["message"] == f"interrupted by {signal.Signals(signum).name}"
-    traj = np.load(out / "trajectory.npz")
-    assert len(traj["time"]) > 1 and np.all(np.isfinite(traj["snap_x"]))
-    # no result line: the last line says where it stopped and how to go on
-    assert " steps in " not in err
-    last = err.splitlines()[-1]
-    hint = re.fullmatch(r"term-long: interrupted at t = (\S+) s; continue with `(.+?)` "
-                        r"\(from its checkpoint at t = (\S+) s\)(; draw its frames with `lcetaichi "
-                        r"render (.+)`)?", last)
-    assert hint, last
-    t_stop, command, t_ckpt = float(hint.group(1)), shlex.split(hint.group(2)), float(hint.group(3))
-    assert command == ["lcetaichi", "run", str(scene), *sets, "--resume", str(out)]
-    # the checkpoint is of the state at the stop itself
-    assert 0 < t_ckpt == t_stop < 20.5
-    assert summary["interrupted_at_s"] == summary["checkpoint_time_s"] == pytest.approx(t_stop, rel=1e-3)
-    # the hint's command is one that resumes: its scene matches the checkpoint
-    from lcetaichi.sim import checkpoint
-    state = checkpoint.load(out, load_scene(command[2], [command[4]]))
-    assert int(state["steps"]) > 0
+# A signal's summary, its resume hint and its exit status: tests/test_interrupts.py (with both
+# solvers, at random moments, and the resume it hints at run bit for bit).
 
 
 # ---------------------------------------------------------------------------- in process

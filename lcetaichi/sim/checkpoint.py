@@ -26,8 +26,9 @@ _SERIES = tuple(f.name for f in fields(Trajectory))
 
 
 def save(out_dir: Path, sim, recorder, run, reports: list, solver) -> None:
-    """Write the checkpoint of the state now: `run` the stage in progress (`solver.StageRun`),
-    `reports` those of the stages before it, `solver` the solver's own state."""
+    """Write the checkpoint of the state now: `run` the stage in progress (`solver.StageRun`;
+    not started: the loop stands just before it), `reports` those of the stages before it,
+    `solver` the solver's own state."""
     eng, tr = sim.engine, recorder.traj
     arrays = {
         "node_x": eng.positions(), "node_v": eng.velocities(),
@@ -35,12 +36,12 @@ def save(out_dir: Path, sim, recorder, run, reports: list, solver) -> None:
         "dissipated": np.array(eng.dissipated),
         **sim.get_state(),  # the clocks and the time step (time_mech, steps, dt, ...)
         "stage_index": np.array(run.index), "stage_t0": np.array(run.t0),
-        "stage_steps0": np.array(run.steps0),
+        "stage_steps0": np.array(run.steps0), "stage_started": np.array(run.started),
         "recorder_every": np.array(recorder.every), "recorder_count": np.array(recorder.count),
     }
     for name in _SERIES:
         arrays["traj_" + name] = np.array(getattr(tr, name))
-    for key, value in run.driver.get_state().items():
+    for key, value in (run.driver.get_state() if run.driver is not None else {}).items():
         arrays["driver_" + key] = np.asarray(value)
     for key, value in solver.get_state().items():
         arrays["solver_" + key] = np.asarray(value)

@@ -79,13 +79,14 @@ class StopRequest:
 @contextmanager
 def catching_signals():
     """A StopRequest that SIGINT and SIGTERM set while the block runs (the old handlers are put
-    back after).  Outside the main thread no handler can be installed: the request then never
+    back after; a signal ignored when the block starts stays ignored).  Outside the main thread no handler can be installed: the request then never
     fires, and Python's own KeyboardInterrupt stops the run as before."""
     request = StopRequest()
     if threading.current_thread() is not threading.main_thread():
         yield request
         return
-    old = {s: signal.signal(s, request) for s in SIGNALS}
+    # a signal the process was started to ignore (SIGINT of a shell's background job) stays so
+    old = {s: signal.signal(s, request) for s in SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         yield request
     finally:

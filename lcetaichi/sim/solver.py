@@ -36,6 +36,7 @@ class StageRun:
     end: float
     sampled: object = None
     steps0: int = 0  # Simulation.steps at the stage start (the stage report counts from there)
+    started: bool = True  # False: the loop stands just before the stage (no driver yet)
 
     def after_sample(self, sim, recorder) -> None:
         if self.sampled is not None:

@@ -69,6 +69,9 @@ class StageLoop:
             self.stop.armed = True
         try:
             for k in range(first, len(sim.scene.stages)):
+                if not (resume is not None and k == first):  # between two stages: a safe point
+                    self._safe_point(StageRun(k, sim.scene.stages[k], None, sim.time_mech,
+                                              float("nan"), steps0=sim.steps, started=False))
                 self.reports.append((yield from self._stage(k, resume if k == first else None)))
         finally:
             if self.stop is not None:
@@ -83,10 +86,12 @@ class StageLoop:
         run = StageRun(k, stage, driver, sim.time_mech, float("nan"), self.on_chunk, sim.steps)
         if resume is not None:
             checkpoint.restore(sim, self.recorder, resume)
+            solver.set_state(checkpoint.solver_state(resume), run)
+        if resume is not None and bool(resume["stage_started"]):
             driver.set_state(checkpoint.driver_state(resume))
             run.t0, run.steps0 = float(resume["stage_t0"]), int(resume["stage_steps0"])
-            solver.set_state(checkpoint.solver_state(resume), run)
-        else:
+        else:  # a fresh stage (or one the checkpoint was taken just before)
+            run.t0, run.steps0 = sim.time_mech, sim.steps
             solver.start_stage(run)
         run.end = stage_end(sim, stage, driver, run.t0)
         if hasattr(self.on_chunk, "stage_start"):  # a progress display: the stage's clock
