@@ -145,14 +145,14 @@ def test_a_batched_sweep_gives_the_rows_of_an_unbatched_one(cpu64, tmp_path):
         '[[stages]]\nduration = 0.01\n'
         '[[stages]]\nduration = 0.06\nmask = "aperture"\nwidth_um = 300.0\nintensity_mW_cm2 = 60.0\n'
         '[[stages]]\nlight = "off"\nduration = "steady"\n')
-    grid = ["stages.1.width_um=100,300,500", "stages.1.intensity_mW_cm2=40,150"]
+    grid = ["stages.1.width_um=100,500", "stages.1.intensity_mW_cm2=40,150"]
     rows = {}
-    for batch in (1, 4):
+    for batch in (1, 3):
         defn = load_definition(scene, grid)
         summary = run_sweep(defn, tmp_path / f"sweep{batch}", workers=1, batch=batch, progress=False)
-        assert summary["completed"] == 6 and summary["failed"] == 0, summary["rows"]
+        assert summary["completed"] == 4 and summary["failed"] == 0, summary["rows"]
         rows[batch] = [{k: v for k, v in r.items() if k != "wall_s"} for r in summary["rows"]]
-    assert rows[4] == rows[1]
-    for r in summary["rows"]:
-        s = json.loads((tmp_path / "sweep4" / r["point"] / "summary.json").read_text())
-        assert s["batch"]["strips"] in (2, 4)  # 6 points in batches of 4: 4 + 2
+    assert rows[3] == rows[1]
+    strips = [json.loads((tmp_path / "sweep3" / r["point"] / "summary.json").read_text())["batch"]["strips"]
+              for r in summary["rows"]]
+    assert sorted(strips) == [1, 3, 3, 3]  # 4 points in batches of 3: 3 + 1

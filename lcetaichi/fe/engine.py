@@ -26,7 +26,7 @@ from lcetaichi.fe.mesh import StripMesh
 from lcetaichi.fe.report import REPORT_KEYS, STATUS_NONFINITE
 from lcetaichi.fe.strips import StripAccess, StripView
 from lcetaichi.fe.transfer import (FIELD_BITS, GET_SHIFT, OUT_SIZE, PUT_SHIFT, NodeField, Transfer,
-                                   transfer_mode)
+                                   force_pass_mode, transfer_mode)
 
 # What Engine.report holds after a chunk (SI, per unit depth): the energies, the largest force
 # on a free node, the mid-span node, the shortest grid-neighbour spacing, and the status flags,
@@ -469,10 +469,7 @@ class Engine(StripAccess):
                        forces: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The force pass on strip b (x: positions to place first, or None): (its forces
         (N, 2) [N/m] if `forces` (else empty), out = [elastic, nematic, status, report...])."""
-        flags = (Transfer.FORCES | (Transfer.REST if rest else 0) | (Transfer.REPORT if report else 0)
-                 | (Transfer.TAKE_FLAGS if take_flags else 0))
-        mode = transfer_mode(flags, put=NodeField.POSITION if x is not None else None,
-                             get=NodeField.FORCE if forces else None)
+        mode = force_pass_mode(rest, report, take_flags, x is not None, forces)
         n2 = 2 * self.node_count
         io = np.empty(n2 + OUT_SIZE)
         if x is not None:

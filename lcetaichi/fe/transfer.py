@@ -16,6 +16,7 @@ A node field's values sit at io[w i + c] for node i, component c (w its width).
 """
 
 import enum
+import functools
 
 from lcetaichi.fe.report import REPORT_KEYS
 
@@ -52,13 +53,25 @@ FIELD_BITS = 15
 OUT_SIZE = 3 + len(REPORT_KEYS)
 
 
+@functools.lru_cache(maxsize=None)
 def transfer_mode(flags: Transfer = Transfer(0), put: NodeField | None = None,
                   get: NodeField | None = None) -> int:
     """The mode word: `flags`, plus the PUT of node field `put` and the GET of `get` where
-    given."""
+    given.  (Cached: an IntFlag's `|` costs microseconds, and a run asks for a handful of
+    words thousands of times.)"""
     mode = int(flags)
     if put is not None:
-        mode |= Transfer.PUT | int(put) << PUT_SHIFT
+        mode |= int(Transfer.PUT) | int(put) << PUT_SHIFT
     if get is not None:
-        mode |= Transfer.GET | int(get) << GET_SHIFT
-    return int(mode)
+        mode |= int(Transfer.GET) | int(get) << GET_SHIFT
+    return mode
+
+
+@functools.lru_cache(maxsize=None)
+def force_pass_mode(rest: bool, report: bool, take_flags: bool, put: bool, get: bool) -> int:
+    """The mode word of a force pass (Engine.evaluate_strip): FORCES, plus REST, REPORT and
+    TAKE_FLAGS as asked, with the positions put first and the forces got after where asked."""
+    flags = (Transfer.FORCES | (Transfer.REST if rest else 0) | (Transfer.REPORT if report else 0)
+             | (Transfer.TAKE_FLAGS if take_flags else 0))
+    return transfer_mode(Transfer(flags), put=NodeField.POSITION if put else None,
+                         get=NodeField.FORCE if get else None)
