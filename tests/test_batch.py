@@ -153,6 +153,6 @@ def test_a_batched_sweep_gives_the_rows_of_an_unbatched_one(cpu64, tmp_path):
         assert summary["completed"] == 4 and summary["failed"] == 0, summary["rows"]
         rows[batch] = [{k: v for k, v in r.items() if k != "wall_s"} for r in summary["rows"]]
     assert rows[3] == rows[1]
-    strips = [json.loads((tmp_path / "sweep3" / r["point"] / "summary.json").read_text())["batch"]["strips"]
-              for r in summary["rows"]]
-    assert sorted(strips) == [1, 3, 3, 3]  # 4 points in batches of 3: 3 + 1
+    strips = [json.loads((tmp_path / "sweep3" / r["point"] / "summary.json").read_text())
+              .get("batch", {"strips": 1})["strips"] for r in summary["rows"]]
+    assert sorted(strips) == [1, 3, 3, 3]  # 4 points in batches of 3: 3 + 1 (run alone)
