@@ -150,9 +150,10 @@ def _import_optional(name: str):
         raise
 
 
-def build_parser(only_run: bool = False) -> argparse.ArgumentParser:
+def build_parser(only_run: bool = False, commands: Sequence[str] | None = None) -> argparse.ArgumentParser:
     """Every command's parser; only_run: the run command's alone (what `lcetaichi run ...`
-    needs: importing the other commands' modules costs ~0.1 s of every run's start)."""
+    needs: importing the other commands' modules costs ~0.1 s of every run's start);
+    commands: the modules that register the other commands (default EXTRA_COMMANDS)."""
     # one-line usage errors for every command (sub-parsers inherit the class)
     parser = OneLineParser(
         prog="lcetaichi", description="Light-driven snap-through of pre-strained LCE strips.")
@@ -160,16 +161,17 @@ def build_parser(only_run: bool = False) -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
     _register_run(subparsers)
-    for name in ([] if only_run else EXTRA_COMMANDS):
+    for name in ([] if only_run else (EXTRA_COMMANDS if commands is None else commands)):
         module = _import_optional(name)
         if module is not None:
             module.register(subparsers)
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, commands: Sequence[str] | None = None) -> int:
+    """`lcetaichi ARGV...`; commands: as build_parser's."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser(only_run=argv[:1] == ["run"])
+    parser = build_parser(only_run=argv[:1] == ["run"], commands=commands)
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version and usage errors: argparse has printed them

@@ -153,9 +153,8 @@ def test_extra_commands_registry(monkeypatch, capsys):
 
     module.register = register
     monkeypatch.setitem(sys.modules, "lcetaichi_fake_extra", module)
-    monkeypatch.setattr(cli, "EXTRA_COMMANDS", ["lcetaichi.no_such_module", "lcetaichi.no_such_pkg.cli",
-                                                "lcetaichi_fake_extra"])
-    assert cli.main(["hello", "--times", "2"]) == 3
+    commands = ["lcetaichi.no_such_module", "lcetaichi.no_such_pkg.cli", "lcetaichi_fake_extra"]
+    assert cli.main(["hello", "--times", "2"], commands=commands) == 3
     assert capsys.readouterr().out.strip() == "hello hello"
 
 

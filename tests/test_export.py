@@ -75,10 +75,9 @@ def test_a_shorter_export_removes_the_stale_files(tmp_path):
         "run.pvd", "snap_0000.vtu", "snap_0001.vtu"]
 
 
-def test_trajectory_csv_and_cli(tmp_path, monkeypatch):
+def test_trajectory_csv_and_cli(tmp_path):
     make_run(tmp_path)
-    monkeypatch.setattr(cli, "EXTRA_COMMANDS", ["lcetaichi.io.extract"])
-    assert cli.main(["extract", str(tmp_path), "--what", "csv"]) == 0
+    assert cli.main(["extract", str(tmp_path), "--what", "csv"], commands=["lcetaichi.io.extract"]) == 0
     with open(tmp_path / "trajectory.csv", newline="") as fh:
         rows = list(csv.reader(fh))
     assert rows[0][:3] == ["time_s", "stage", "mid_x_um"]

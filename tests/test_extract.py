@@ -90,14 +90,15 @@ def read_csv(path):
 
 
 @pytest.fixture
-def cli_commands(monkeypatch):
-    monkeypatch.setattr(cli, "EXTRA_COMMANDS", ["lcetaichi.io.extract"])
+def cli_commands():
+    """`lcetaichi ARGV...` with the extract command registered."""
+    return lambda argv: cli.main(argv, commands=["lcetaichi.io.extract"])
 
 
 def test_cli_writes_the_csv(run, cli_commands, tmp_path_factory):
     folder, mesh, a = run
     out = tmp_path_factory.mktemp("out")
-    assert cli.main(["extract", str(folder), "--what", "midspan", "--csv", str(out / "m.csv")]) == 0
+    assert cli_commands(["extract", str(folder), "--what", "midspan", "--csv", str(out / "m.csv")]) == 0
     header, rows = read_csv(out / "m.csv")
     assert header == ["time_s", "stage", "mid_x_um", "mid_y_um", "deflection_um"]
     assert np.allclose(rows[:, 0], a["time"])
@@ -105,7 +106,7 @@ def test_cli_writes_the_csv(run, cli_commands, tmp_path_factory):
     assert np.allclose(rows[:, 2], a["mid_x"] * 1e6, rtol=1e-9)
     assert np.allclose(rows[:, 4], a["mid_deflection"] * 1e6, rtol=1e-9)
 
-    assert cli.main(["extract", str(folder), "--what", "surface", "--csv", str(out / "s.csv")]) == 0
+    assert cli_commands(["extract", str(folder), "--what", "surface", "--csv", str(out / "s.csv")]) == 0
     header, rows = read_csv(out / "s.csv")
     assert header == ["time_s", "stage", "X_um", "cis_fraction"]
     gx = mesh.grid_shape[0]
@@ -118,7 +119,7 @@ def test_cli_out_dir_writes_csv_plot_and_json(run, cli_commands, tmp_path_factor
     folder, _, a = run
     out = tmp_path_factory.mktemp("out")
     for what in ("midspan", "surface", "energies", "shape"):
-        assert cli.main(["extract", str(folder), "--what", what, "--out", str(out)]) == 0
+        assert cli_commands(["extract", str(folder), "--what", what, "--out", str(out)]) == 0
         assert (out / f"{what}.csv").exists() and (out / f"{what}.png").stat().st_size > 1000
         data = json.loads((out / f"{what}.json").read_text())
         assert data["what"] == what
@@ -130,15 +131,15 @@ def test_cli_out_dir_writes_csv_plot_and_json(run, cli_commands, tmp_path_factor
 
 def test_cli_prints_a_short_table(run, cli_commands, capsys):
     folder, _, _ = run
-    assert cli.main(["extract", str(folder), "--what", "energies"]) == 0
+    assert cli_commands(["extract", str(folder), "--what", "energies"]) == 0
     out = capsys.readouterr().out
     assert "energy_elastic_J_per_m" in out and "of 21 rows" in out
-    assert cli.main(["extract", str(folder), "--what", "shape", "--time", "1.0"]) == 0
+    assert cli_commands(["extract", str(folder), "--what", "shape", "--time", "1.0"]) == 0
     assert "snapshot 2" in capsys.readouterr().out
 
 
 def test_cli_reports_a_missing_run_folder_as_one_line(tmp_path, cli_commands, capsys):
-    assert cli.main(["extract", str(tmp_path / "nope")]) == cli.EXIT_ERROR
+    assert cli_commands(["extract", str(tmp_path / "nope")]) == cli.EXIT_ERROR
     err = capsys.readouterr().err
     assert "no trajectory.npz" in err and "Traceback" not in err
 
@@ -150,7 +151,7 @@ def test_cli_reports_a_missing_run_folder_as_one_line(tmp_path, cli_commands, ca
 ])
 def test_cli_says_when_the_time_was_clamped(run, cli_commands, capsys, time, note):
     folder, _, _ = run
-    assert cli.main(["extract", str(folder), "--what", "shape", "--time", time]) == 0
+    assert cli_commands(["extract", str(folder), "--what", "shape", "--time", time]) == 0
     captured = capsys.readouterr()
     assert captured.err.splitlines() == ([note] if note else [])
     assert ("snapshot 4" if time == "99" else "snapshot 0" if time == "-1" else "snapshot 2") in captured.out
@@ -159,6 +160,6 @@ def test_cli_says_when_the_time_was_clamped(run, cli_commands, capsys, time, not
 @pytest.mark.parametrize("time", ["nan", "inf"])
 def test_cli_refuses_a_time_that_is_not_finite(run, cli_commands, capsys, time):
     folder, _, _ = run
-    assert cli.main(["extract", str(folder), "--what", "shape", "--time", time]) == cli.EXIT_ERROR
+    assert cli_commands(["extract", str(folder), "--what", "shape", "--time", time]) == cli.EXIT_ERROR
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and err[0].startswith("lcetaichi: error: --time ") and "finite" in err[0]

@@ -28,11 +28,10 @@ def test_register_defaults_and_options():
     assert args.set == ["light.penetration_depth_um=5"]
 
 
-def test_cli_registration(monkeypatch):
+def test_cli_registration():
     from lcetaichi import cli
 
-    monkeypatch.setattr(cli, "EXTRA_COMMANDS", ["lcetaichi.sim.freestrip"])
-    args = cli.build_parser().parse_args(["free-strip", "--rows", "3"])
+    args = cli.build_parser(commands=["lcetaichi.sim.freestrip"]).parse_args(["free-strip", "--rows", "3"])
     assert args.rows == 3 and callable(args.func)
 
 

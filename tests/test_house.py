@@ -333,10 +333,10 @@ def solver_patches(source: str) -> list[str]:
 
 def test_the_seam_checks_catch_what_they_should():
     patched = ("from lcetaichi.sim import quasistatic\nfrom lcetaichi.fe import equilibrium as eq\n"
-               "def test(monkeypatch):\n    monkeypatch.setattr(quasistatic, 'MAX_PROBES', 0)\n"
-               "    monkeypatch.setattr(eq, '_line_search', None)\n    eq.NEAR_MOVE = 1\n"
-               "    monkeypatch.setattr('lcetaichi.sim.stages.SOLVERS', {})\n"
-               "    monkeypatch.setattr(quasistatic, 'QuasiStaticOptions', None)\n")
+               "def test(mp):\n    mp.setattr(quasistatic, 'MAX_PROBES', 0)\n"
+               "    mp.setattr(eq, '_line_search', None)\n    eq.NEAR_MOVE = 1\n"
+               "    mp.setattr('lcetaichi.sim.stages.SOLVERS', {})\n"
+               "    mp.setattr(quasistatic, 'QuasiStaticOptions', None)\n")
     assert len(solver_patches(patched)) == 4  # not the public class
     private = ("from lcetaichi.io.output import _json_safe\nfrom lcetaichi.io import output\n"
                "from . import _own\nx = output._json_safe(1) + output.json_safe(2)\n")

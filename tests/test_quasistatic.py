@@ -78,12 +78,11 @@ def test_the_snap_swings_sideways_before_it_jumps(reference):
 
 
 def _interrupt_when(when):
-    """A LiveOutput.__call__ that sends this process SIGINT once `when(sim)` first holds (the
+    """An on_sample hook that sends this process SIGINT once `when(sim)` first holds (the
     run's own handler turns it into a stop at the next safe point)."""
-    original, sent = runner.LiveOutput.__call__, []
+    sent = []
 
-    def call(self, sim, recorder):
-        original(self, sim, recorder)
+    def call(sim, recorder):
         if not sent and when(sim):
             sent.append(sim.time)
             signal.raise_signal(signal.SIGINT)
@@ -91,7 +90,7 @@ def _interrupt_when(when):
 
 
 @pytest.mark.parametrize("where", ["path", "snap"])
-def test_an_interrupted_run_resumes_bit_for_bit(reference, tmp_path, monkeypatch, where):
+def test_an_interrupted_run_resumes_bit_for_bit(reference, tmp_path, where):
     """SIGINT on the lit path, or inside the snap (after the fold, before the crossing): the
     run stops at the next safe point with a checkpoint of that state, and the resume repeats
     the uninterrupted run bit for bit."""
@@ -99,9 +98,9 @@ def test_an_interrupted_run_resumes_bit_for_bit(reference, tmp_path, monkeypatch
     out = tmp_path / "cut"
     t_fold = summary_ref["light_on_s"] + summary_ref["fold_time_after_light_s"]
     t_stop = summary_ref["light_on_s"] + 0.5 if where == "path" else t_fold + 1e-4
-    monkeypatch.setattr(runner.LiveOutput, "__call__", _interrupt_when(lambda sim: sim.time > t_stop))
     with pytest.raises(runner.RunInterrupted) as stop:
-        runner.run_scene(lit_scene(), out, quiet=True)
+        runner.run_scene(lit_scene(), out, quiet=True,
+                         on_sample=_interrupt_when(lambda sim: sim.time > t_stop))
     assert stop.value.signum == signal.SIGINT and stop.value.exit_code == 130
     assert stop.value.checkpoint_s == pytest.approx(stop.value.time_s)
     summary = json.loads((out / "summary.json").read_text())
@@ -110,7 +109,6 @@ def test_an_interrupted_run_resumes_bit_for_bit(reference, tmp_path, monkeypatch
     with np.load(out / "checkpoint.npz") as ck:
         assert int(ck["stage_index"]) == 1
         assert any(k.startswith("solver_snap_") for k in ck.files) == (where == "snap")
-    monkeypatch.undo()
     summary = runner.run_scene(lit_scene(), out, quiet=True, resume=True)
     assert summary["status"] == "completed" and summary["interrupted_at_s"] is None
     with np.load(out / "trajectory.npz") as tr:

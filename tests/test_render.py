@@ -324,11 +324,10 @@ def test_live_renderer_error_switches_it_off_with_a_warning(tmp_path):
     assert not (tmp_path / "latest.png").exists()
 
 
-def test_render_command(tmp_path, monkeypatch, capsys):
+def test_render_command(tmp_path, capsys):
     from lcetaichi import cli
     make_run(tmp_path, snapshots=3)
-    monkeypatch.setattr(cli, "EXTRA_COMMANDS", ["lcetaichi.io.render"])
-    assert cli.main(["render", str(tmp_path), "--frames", "2"]) == 0
+    assert cli.main(["render", str(tmp_path), "--frames", "2"], commands=["lcetaichi.io.render"]) == 0
     assert len(iio.imread(tmp_path / "run.gif", index=None)) == 2
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["name"] == "synthetic"

@@ -252,7 +252,7 @@ def test_energies_plot_in_mJ_per_cm3_with_the_kinetic_energy_on_its_own_axis():
     assert "stage 0: dark" in texts and "stage 1: light" in texts
 
 
-def test_one_dimensional_sweep_plots_outcome_and_snap_time(tmp_path, monkeypatch):
+def test_one_dimensional_sweep_plots_outcome_and_snap_time(tmp_path):
 
     from lcetaichi.sim.sweep import plot as sweep_plot
     from lcetaichi.sim.sweep.definition import load_definition, write_definition
@@ -270,17 +270,9 @@ def test_one_dimensional_sweep_plots_outcome_and_snap_time(tmp_path, monkeypatch
                       "status": "completed", "intensity_mW_cm2": i, "width_um": 300.0,
                       "snapped": i > 30, "snap_time_s": 3.0 - i / 30 if i > 30 else None,
                       "wall_s": 1.0})
-    drawn = {}
-    real = sweep_plot._draw_1d
-
-    def spy(fig, *args):
-        drawn["fig"] = fig
-        return real(fig, *args)
-
-    monkeypatch.setattr(sweep_plot, "_draw_1d", spy)
     res = sweep_plot.plot_sweep(out)
     assert res["counts"] == {"stayed": 1, "snapped": 2} and (out / "phase.png").exists()
-    ax, ax_t = drawn["fig"].axes
+    ax, ax_t = res["figure"].axes
     assert ax.get_ylabel() == "outcome" and "snap time (s" in ax_t.get_ylabel()
     assert "intensity" in ax_t.get_xlabel()
     xs, ts = ax_t.get_lines()[0].get_data()

@@ -33,11 +33,6 @@ class Interrupted(KeyboardInterrupt):
         return 128 + self.signum
 
 
-def signal_number(stop: BaseException) -> int:
-    """The signal behind a KeyboardInterrupt (SIGINT unless it says otherwise)."""
-    return int(getattr(stop, "signum", signal.SIGINT))
-
-
 class StopRequest:
     """The signal received while the stages run (None: none).  `armed`: whether the stage loop
     is there to act on it; when not, a signal raises at once.  Inside `abortable()` (work that

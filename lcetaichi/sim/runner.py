@@ -224,8 +224,10 @@ class LiveOutput:
     (`sim.progress.Progress`), or None; `provenance`: the summary's (default: made here)."""
 
     def __init__(self, out_dir: Path, scene, wall0: float, every_wall_s: float = 20.0,
-                 progress=None, provenance: dict | None = None, solver=None, stop=None):
+                 progress=None, provenance: dict | None = None, solver=None, stop=None,
+                 on_sample=None):
         self.out_dir, self.wall0, self.every, self.solver = out_dir, wall0, every_wall_s, solver
+        self.on_sample = on_sample  # the caller's own hook: on_sample(sim, recorder)
         self.stop = stop  # the run's interrupts.StopRequest: a signal cuts a live frame short
         self.last = time.perf_counter()
         self.progress = progress
@@ -247,6 +249,8 @@ class LiveOutput:
                 self.renderer(sim, recorder)
         if self.progress is not None:
             self.progress.chunk(sim, recorder)
+        if self.on_sample is not None:
+            self.on_sample(sim, recorder)
         now = time.perf_counter()
         if now - self.last >= self.every:
             self.last = now
@@ -265,11 +269,12 @@ class LiveOutput:
 def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: bool = False,
               resume: bool = False, preset: str | None = None,
               command: list[str] | None = None, solver_options=None,
-              render_interrupted: bool = False) -> dict:
+              render_interrupted: bool = False, on_sample=None) -> dict:
     """Run a scene end to end and write summary.json, trajectory.npz and (unless
     output.render = false) frames, latest.png and run.gif into out_dir.  With resume=True,
     continue the run whose checkpoint is in out_dir.  solver_options: the solver's tuning
-    (`sim.quasistatic.QuasiStaticOptions`; None: its defaults).
+    (`sim.quasistatic.QuasiStaticOptions`; None: its defaults).  on_sample(sim, recorder):
+    called after every trajectory sample (a study's own monitor; it must not change the state).
 
     A folder holding another scene's run, or a finished run of this scene, is refused unless
     force; what an earlier run left there is removed first (`clear_run_outputs`).  Unless quiet,
@@ -290,11 +295,11 @@ def run_scene(scene, out_dir, arch: str = "cpu", force: bool = False, quiet: boo
         prepare_out_dir(out_dir, scene, force)
     with catching_signals() as stop:
         return _run(scene, out_dir, arch, quiet, state, preset, command, solver_options,
-                    render_interrupted, started, stop)
+                    render_interrupted, started, stop, on_sample)
 
 
 def _run(scene, out_dir: Path, arch: str, quiet: bool, state, preset, command, solver_options,
-         render_interrupted: bool, started, stop) -> dict:
+         render_interrupted: bool, started, stop, on_sample) -> dict:
     wall0 = time.perf_counter()
     progress = None
     if not quiet:
@@ -310,7 +315,7 @@ def _run(scene, out_dir: Path, arch: str, quiet: bool, state, preset, command, s
     recorder = Recorder(sim, scene.output.snapshots)
     loop = StageLoop(sim, recorder, checkpoint_dir=out_dir, stop=stop, options=solver_options)
     live = LiveOutput(out_dir, scene, wall0, progress=progress, provenance=made, solver=loop.solver,
-                      stop=stop)
+                      stop=stop, on_sample=on_sample)
     loop.on_chunk = live
     if progress is not None and state is not None:
         progress.note(f"{scene.name}: resuming at t = "
