@@ -116,11 +116,6 @@ class Stage:
     def lit(self) -> bool:
         return self.light == "on"
 
-    @property
-    def drives_cis(self) -> bool:
-        """Light on, or a prescribed cis field: the stage that turns "the light on"."""
-        return self.lit or self.cis_fraction is not None
-
 
 def first_lit_stage(stages) -> int | None:
     """The index of the first stage with light (or a prescribed cis field): the light comes on

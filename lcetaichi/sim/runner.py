@@ -147,9 +147,10 @@ def light_on_time(scene, reports: list[dict]) -> float | None:
 
 def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: float,
               status: str = "completed", message: str | None = None,
-              provenance: dict | None = None, solver=None, interrupt=None) -> dict:
-    """summary.json of a run that has ended (or is running): `solver` gives its counts (None:
-    none yet), `interrupt` (an `Interrupted`) where and when it stopped."""
+              provenance: dict | None = None, *, solver, interrupt=None) -> dict:
+    """summary.json of a run that has ended (or is running): `solver` (the run's
+    `sim.solver.Solver`) gives its counts, `interrupt` (an `Interrupted`) where and when it
+    stopped."""
     scene, mesh = sim.scene, sim.mesh
     x = sim.engine.positions()
     arrays = recorder.arrays()
@@ -167,9 +168,7 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
         stored = arrays["energy_elastic"] + arrays["energy_nematic"]
         release = measure.energy_release(arrays["time"], stored, outcome["snap_time_s"], window)
         release = release / volume * 1e-3  # J/m^3 -> mJ/cm^3
-    work = solver.summary_fields(t_start) if solver is not None else {
-        "fold_time_after_light_s": None, "newton_steps": 0, "newton_iterations": 0,
-        "dynamic_steps": sim.steps, "quasistatic": None}
+    work = solver.summary_fields(t_start)
     if light_on is None:
         work["fold_time_after_light_s"] = None
     summary = {
@@ -224,7 +223,7 @@ class LiveOutput:
     (`sim.progress.Progress`), or None; `provenance`: the summary's (default: made here)."""
 
     def __init__(self, out_dir: Path, scene, wall0: float, every_wall_s: float = 20.0,
-                 progress=None, provenance: dict | None = None, solver=None, stop=None,
+                 progress=None, provenance: dict | None = None, *, solver, stop=None,
                  on_sample=None):
         self.out_dir, self.wall0, self.every, self.solver = out_dir, wall0, every_wall_s, solver
         self.on_sample = on_sample  # the caller's own hook: on_sample(sim, recorder)
@@ -366,7 +365,7 @@ def prepare_out_dir(out_dir: Path, scene, force: bool) -> None:
 
 def finish_run(sim: Simulation, recorder: Recorder, live: LiveOutput, reports: list[dict],
                wall: float, status: str, message: str | None, out_dir: Path, quiet: bool,
-               extra: dict | None = None, solver=None, interrupt=None, render: bool = True,
+               extra: dict | None = None, *, solver, interrupt=None, render: bool = True,
                stop=None) -> dict:
     """Summarize a run that has ended (any status), write its results and (with render) its
     frames, and return the summary (with `extra` fields added).  stop: the run's
@@ -391,7 +390,7 @@ def finish_run(sim: Simulation, recorder: Recorder, live: LiveOutput, reports: l
     if note and not quiet:
         print(f"lcetaichi: note: {note}", file=sys.stderr)
     if not quiet and status != "interrupted":  # an interrupted run's line is the caller's
-        work = solver.work_text(summary) if solver is not None else f"{sim.steps} steps"
+        work = solver.work_text(summary)
         print(f"{scene.name}: {summary['final_state']} (from {summary['initial_state']}), "
               f"snapped={summary['snapped']}, mid-span {summary['mid_deflection_um']:.2f} µm, "
               f"{work} in {summary['wall_s']:.1f} s -> {out_dir}", file=sys.stderr)
