@@ -168,10 +168,13 @@ def build_parser(only_run: bool = False, commands: Sequence[str] | None = None) 
     return parser
 
 
-def main(argv: Sequence[str] | None = None, commands: Sequence[str] | None = None) -> int:
-    """`lcetaichi ARGV...`; commands: as build_parser's."""
+def main(argv: Sequence[str] | None = None, commands: Sequence[str] | None = None,
+         parser: argparse.ArgumentParser | None = None) -> int:
+    """`lcetaichi ARGV...`; commands: as build_parser's; parser: one build_parser gave, to
+    reuse (argparse parsers can be reused, and building one is a fuzz case's main cost)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser(only_run=argv[:1] == ["run"], commands=commands)
+    if parser is None:
+        parser = build_parser(only_run=argv[:1] == ["run"], commands=commands)
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version and usage errors: argparse has printed them

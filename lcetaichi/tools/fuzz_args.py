@@ -243,13 +243,10 @@ def check_case(case: Case, folder: Path, limit: float = 20.0, parser=None) -> st
     err, out = io.StringIO(), io.StringIO()
     old_handler = signal.signal(signal.SIGALRM, _alarm)
     old_run, sweep_cli.run_sweep = sweep_cli.run_sweep, _tripwire
-    old_build = cli.build_parser
-    if parser is not None:
-        cli.build_parser = lambda only_run=False: parser
     signal.setitimer(signal.ITIMER_REAL, limit)
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
-            code = cli.main(_argv(case, folder))
+            code = cli.main(_argv(case, folder), parser=parser)
     except _Hang:
         return f"took more than {limit} s"
     except _Started:
@@ -261,7 +258,6 @@ def check_case(case: Case, folder: Path, limit: float = 20.0, parser=None) -> st
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old_handler)
         sweep_cli.run_sweep = old_run
-        cli.build_parser = old_build
     if code != 2:
         return f"exit code {code}; stdout {out.getvalue()[-300:]!r}; stderr {err.getvalue()[-300:]!r}"
     return line_problem(err.getvalue(), case.names)
