@@ -7,9 +7,9 @@ the checkpoint is of the state at the stop) and no frames drawn; and `--resume` 
 repeat the uninterrupted run bit for bit.  LCETAICHI_INTERRUPT_TRIES sets the tries per solver
 and signal (1 by default; 20 in development: docs/tests.md).
 
-The moments are drawn once the lit stage is stepping (its first progress line past 0 %): the
-first launch of a stage's Taichi kernels (Taichi translating them, up to about a second on
-the 2-core VM) is one call that no signal can cut short, and a stop waits for it."""
+The moments are drawn from the lit stage's start (its first progress line, at 0 %), its first
+step included: the light's Taichi kernels are translated before the stages (`drivers.compile_light`),
+since a kernel's first launch is one call that no signal can cut short."""
 
 import json
 import os
@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 TRIES = int(os.environ.get("LCETAICHI_INTERRUPT_TRIES", "1"))
-STEPPING = re.compile(r"stage 2/3 .*, [1-9][0-9]* %")  # the lit stage's progress, past 0 %
+STEPPING = re.compile(r"stage 2/3 .*, [0-9]+ %")  # the lit stage's progress, from 0 %
 STOP_LIMIT_S = 1.0
 
 # The headline strip at one row: a dark relaxation, 1.1 s of light (it folds and snaps at
@@ -84,7 +84,7 @@ def solver_run(request, tmp_path_factory):
 
 
 def _interrupt(scene: Path, out: Path, solver: str, signum: int, delay: float):
-    """Start the run, wait until its lit stage is stepping, then `delay` seconds, send the
+    """Start the run, wait until its lit stage starts, then `delay` seconds, send the
     signal; returns (exit status, seconds from the signal to the exit) or None when the run
     ended before the signal."""
     # a shell's background job inherits SIGINT ignored (and the run keeps it so); a terminal's not

@@ -579,6 +579,15 @@ class LightModel:
         else:
             self.isomerization_body(cis, dt, to_steady, tau, inv_Is, base)
 
+    def compile_time_resolved(self, x, cis, base: int = 0) -> None:
+        """Launch the time-resolved pass's kernels once (Beer, isomerization, dark fill), so
+        that Taichi translates them now rather than at a lit stage's first step (about 0.7 s on
+        2 cores: one call that no signal can cut short).  They write node_intensity and cis:
+        the caller puts its cis back, and every update recomputes the intensity first."""
+        self.compute_beer(x, cis, 0.0, 1.0, base)
+        self.isomerize(cis, 0.0, 1.0, 1.0, base)
+        self.clear_intensity()
+
     def isomerize(self, cis, dt: float | None, tau: float, saturation: float, base: int = 0) -> None:
         """Advance the cis field (this mesh's node i at entry base + i) by dt physical seconds
         at the current node_intensity (dt = None: jump to the steady state of that intensity)."""

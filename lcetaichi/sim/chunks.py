@@ -30,6 +30,14 @@ def drive(sim: Simulation, chunks):
         return done.value
 
 
+def compile_chunk(sim: Simulation) -> None:
+    """Launch a chunk's kernels once, changing nothing (`Solver.compile`): the leapfrog with no
+    step (it adds 0.0 to the dissipated energy) and the good-state copy (each chunk keeps its
+    own)."""
+    sim.engine.advance(0, 0.0)
+    sim.engine.mark_good()
+
+
 def chunk(sim: Simulation, n: int, before=None, retry: bool = False, on_fail=None):
     """One chunk of n steps, as a generator: yields (n, dt) once, returns the chunk report.
 

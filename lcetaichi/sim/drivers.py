@@ -19,6 +19,7 @@ import numpy as np
 
 from lcetaichi.fe.mesh import held_nodes
 from lcetaichi.light import masks
+from lcetaichi.scene.model import first_lit_stage
 
 if TYPE_CHECKING:
     from lcetaichi.light.model import LightModel
@@ -123,6 +124,20 @@ def light_model(sim) -> LightModel:
         model = LightModel(sim.mesh, sim.scene.light.column_width, edge_width=edge)
         sim.light_model = model
     return model
+
+
+def compile_light(sim) -> None:
+    """Where some stage runs the time-resolved light (a LightDriver stage from the light's
+    first stage on: lit, or relaxing cis in the dark), build the light model and translate its
+    kernels before the stages, with the state put back exactly: a stop requested mid-run then
+    never waits for a compile (`LightModel.compile_time_resolved`).  Nothing for a dark scene."""
+    first = first_lit_stage(sim.scene.stages)
+    if first is None or all(st.cis_fraction is not None for st in sim.scene.stages[first:]):
+        return
+    eng = sim.engine
+    cis = eng.cis()
+    light_model(sim).compile_time_resolved(eng.pool.node_x, eng.pool.node_cis, eng.node_base)
+    eng.set_cis(cis)
 
 
 def stage_illumination(sim, stage) -> masks.Illumination:

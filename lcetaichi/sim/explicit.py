@@ -9,7 +9,7 @@ deforms.
 
 from __future__ import annotations
 
-from lcetaichi.sim.chunks import chunk
+from lcetaichi.sim.chunks import chunk, compile_chunk
 from lcetaichi.sim.solver import Advance, Solver, StageRun
 
 # The stability limit is measured again whenever the shortest node spacing has shrunk by this
@@ -26,6 +26,9 @@ class ExplicitSolver(Solver):
         if options is not None:
             raise ValueError("the explicit solver takes no options (its knobs are scene keys)")
         self.sim, self.recorder = sim, recorder
+
+    def compile(self) -> None:
+        compile_chunk(self.sim)
 
     def start_run(self, recorder) -> None:
         eng = self.sim.engine

@@ -46,6 +46,9 @@ class StageRun:
 class Solver:
     """The interface of a solver (a base class: the defaults do nothing).
 
+    `compile()`: launch, once and changing nothing, the kernels its steps use that the
+        Simulation's build has not (before the stages, fresh or resumed: a kernel's first
+        launch is Taichi translating it, one call no signal can cut short).
     `start_run(recorder)`: a fresh run's first record (the laid state).
     `start_stage(run)`: a fresh stage (not resumed), before its end is computed.
     `advance(run)`: a generator that yields (steps, dt) wherever the engine must advance this
@@ -57,6 +60,9 @@ class Solver:
     `get_state()` / `set_state(state, run)`: arrays and scalars a checkpoint keeps."""
 
     name = "solver"
+
+    def compile(self) -> None:
+        pass
 
     def start_run(self, recorder) -> None:
         pass

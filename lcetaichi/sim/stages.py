@@ -16,7 +16,7 @@ from pathlib import Path
 
 from lcetaichi.sim import checkpoint
 from lcetaichi.sim.chunks import DEFAULT_STEADY_RADIANS, chunk, drive, stage_end, stage_report
-from lcetaichi.sim.drivers import CIS_RAMP_RADIANS, make_driver, ramped_cis
+from lcetaichi.sim.drivers import CIS_RAMP_RADIANS, compile_light, make_driver, ramped_cis
 from lcetaichi.sim.explicit import ExplicitSolver
 from lcetaichi.sim.interrupts import Interrupted
 from lcetaichi.sim.quasistatic import QuasiStaticSolver
@@ -60,6 +60,8 @@ class StageLoop:
     def chunks(self, resume: dict | None = None):
         """The stages as a generator (yields (steps, dt), returns the stage reports)."""
         sim = self.sim
+        compile_light(sim)  # the kernels before the stages: a stop never waits for a compile
+        self.solver.compile()
         if resume is None:
             first = 0
             self.solver.start_run(self.recorder)

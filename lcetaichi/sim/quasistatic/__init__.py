@@ -21,6 +21,7 @@ import numpy as np
 from lcetaichi.errors import RunError
 from lcetaichi.fe import measure
 from lcetaichi.fe.equilibrium import Equilibrium
+from lcetaichi.sim.chunks import compile_chunk
 from lcetaichi.sim.quasistatic.fold import at_fold, fold_time, fold_within_window
 from lcetaichi.sim.quasistatic.options import QuasiStaticOptions
 from lcetaichi.sim.quasistatic.path import PathState, settle, try_step
@@ -46,6 +47,10 @@ class QuasiStaticSolver(Solver):
         self.path = PathState(options.first_step_tau * sim.scene.light.cis_lifetime)
         self.x = None  # the last equilibrium (positions)
         self.snap: Snap | None = None  # the snap in progress, if any
+
+    def compile(self) -> None:
+        if self.sim.scene.dynamics.snap_integrator == "explicit":  # its snaps are leapfrog chunks
+            compile_chunk(self.sim)
 
     def start_run(self, recorder) -> None:
         recorder.sample(0, self.sim.engine.chunk_report(), force_snapshot=True)  # the laid shape

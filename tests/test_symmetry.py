@@ -1,0 +1,55 @@
+"""The imperfection is the only asymmetry: a symmetric scene (a centred aperture with
+light.mask_offset_um = 0 on the symmetric strip) runs as its own mirror image to round-off,
+with either solver and either mask edge.  Mesh, sub-triangle diagonals, the light's columns and
+rays, the masks and every loop's order are mirror-symmetric, so only round-off (about 1e-16,
+grown by the slow sideways drift over the lit stage) tells the two halves apart; the same
+measure on the default 2 µm offset is many orders larger (the check can fail)."""
+
+import numpy as np
+import pytest
+
+from lcetaichi.scene.schema import scene_from_dict
+from lcetaichi.sim import runner
+
+ROUND_OFF = 1e-11  # of the largest coordinate; the offset run's asymmetry is ~1e-4 of it
+
+
+def _scene(solver: str, edge: str, offset_um: float):
+    dynamics = {"solver": solver}
+    light = {"mask_offset_um": offset_um, "mask_edge": edge}
+    if solver == "explicit":  # a compressed clock and a soft bulk: a short explicit run
+        dynamics["bulk_scaling"] = 0.2
+        light.update(time_scale=60.0, pass_interval_rad=0.2)
+    return scene_from_dict({
+        "name": "mirror", "mesh": {"rows": 1}, "dynamics": dynamics, "light": light,
+        "output": {"render": False, "snapshots": 12},
+        "stages": [{"duration": "steady"},
+                   {"mask": "aperture", "width_um": 300.0, "intensity_mW_cm2": 45.0,
+                    "duration": 0.7}]})
+
+
+def mirror_asymmetry(out) -> float:
+    """The largest distance, over every snapshot, between the strip and its mirror image about
+    the vertical line through its ends' middle, relative to the largest coordinate."""
+    with np.load(out / "trajectory.npz") as tr:
+        X, snaps = tr["node_X"], tr["snap_x"]
+    span = X[:, 0].min() + X[:, 0].max()
+    index = {(round(a * 1e12), round(b * 1e12)): i for i, (a, b) in enumerate(X)}
+    partner = np.array([index[(round((span - a) * 1e12), round(b * 1e12))] for a, b in X])
+    ends = 0.5 * (snaps[:, :, 0].min(axis=1) + snaps[:, :, 0].max(axis=1))  # the mirror line
+    dx = snaps[:, :, 0] + snaps[:, partner, 0] - 2.0 * ends[:, None]
+    dy = snaps[:, :, 1] - snaps[:, partner, 1]
+    return float(np.max(np.hypot(dx, dy)) / np.abs(snaps).max())
+
+
+@pytest.mark.parametrize("solver,edge", [("quasistatic", "node"), ("quasistatic", "sharp"),
+                                         ("explicit", "node")])
+def test_a_symmetric_scene_is_its_own_mirror_image(tmp_path, solver, edge):
+    summary = runner.run_scene(_scene(solver, edge, 0.0), tmp_path / "run", quiet=True)
+    assert summary["status"] == "completed" and not summary["snapped"]  # held at the saddle side
+    assert mirror_asymmetry(tmp_path / "run") < ROUND_OFF
+
+
+def test_the_offset_is_what_breaks_the_mirror(tmp_path):
+    runner.run_scene(_scene("quasistatic", "node", 2.0), tmp_path / "run", quiet=True)
+    assert mirror_asymmetry(tmp_path / "run") > 1e4 * ROUND_OFF
