@@ -160,20 +160,23 @@ class FlakyEquilibrium(Equilibrium):
         return result, kept
 
 
-def _run_with_flaky_newton(options):
-    scene = lit_scene()
+def _run_with_flaky_newton(options, flaky=True):
+    # an 8 um offset: the imperfection then dominates the small kick the probe's settling
+    # leaves (at 2 um with node edges the fold moves by ~10 % with it: the drift amplifies it)
+    scene = lit_scene(light__mask_offset_um=8.0)
     sim = Simulation(scene)
     recorder = Recorder(sim, scene.output.snapshots)
-    solver = QuasiStaticSolver(sim, recorder, options, equilibrium=FlakyEquilibrium(sim, options))
+    eq = FlakyEquilibrium(sim, options) if flaky else None
+    solver = QuasiStaticSolver(sim, recorder, options, equilibrium=eq)
     reports = drive(sim, StageLoop(sim, recorder, solver=solver).chunks())
     return runner.summarize(sim, recorder, reports, 0.0, solver=solver)
 
 
-def test_a_newton_failure_at_a_stable_state_is_left_to_the_dynamics(reference):
+def test_a_newton_failure_at_a_stable_state_is_left_to_the_dynamics():
     """Newton finds no equilibrium past t = 0.5 s, far from the fold (the strip stable): the dynamics
     runs from there, the strip settles back, that 'snap' is struck off and the path goes on to
     the same fold; with no probe allowed the run stops and says why."""
-    summary_ref, _ = reference
+    summary_ref = _run_with_flaky_newton(DEFAULTS, flaky=False)
     summary = _run_with_flaky_newton(DEFAULTS)
     assert summary["final_state"] == "up"
     assert summary["dynamic_steps"] > summary_ref["dynamic_steps"]  # the probe's dynamics

@@ -39,11 +39,3 @@ def test_flat_is_neither_state():
     assert classify_state(0.01 * H, H) == "flat"
     assert classify_state(-0.2 * H, H) == "down"
     assert classify_state(0.2 * H, H) == "up"
-
-
-def test_energy_release_is_the_drop_across_the_snap():
-    from lcetaichi.fe.measure import energy_release
-
-    t = np.linspace(0.0, 10.0, 2001)
-    stored = 1.0 + 0.01 * t - 0.5 * (t > 4.0)  # slow drift, then a sudden drop at t = 4
-    assert energy_release(t, stored, 4.0, window=0.5) == pytest.approx(0.5, abs=0.02)

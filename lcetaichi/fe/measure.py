@@ -109,17 +109,3 @@ def snap_outcome(time: np.ndarray, deflection: np.ndarray, thickness: float,
     return {"initial_state": initial, "final_state": final, "snapped": bool(snapped),
             "snap_time_s": first_crossing(t, d, start=t[i0]) if snapped else None}
 
-
-def energy_release(time: np.ndarray, stored: np.ndarray, t_snap: float, window: float) -> float:
-    """Stored (elastic + nematic) energy released by a snap: the largest value in the `window`
-    before the crossing minus the smallest in the two windows after it.  The snap itself takes
-    a few bending periods, while isomerization changes the stored energy only slowly, so the
-    difference is the snap's own release."""
-    t = np.asarray(time, dtype=float)
-    e = np.asarray(stored, dtype=float)
-    before = e[(t >= t_snap - window) & (t <= t_snap)]
-    after = e[(t >= t_snap) & (t <= t_snap + 2.0 * window)]
-    if len(before) == 0 or len(after) == 0:
-        return float("nan")
-    return float(before.max() - after.min())
-

@@ -23,22 +23,40 @@ TRANSIT_FRACTION = 0.5
 MIN_TRANSIT_FRAMES = 12
 
 
-def transit_interval(time, deflection, snap_time: float | None) -> tuple[float, float] | None:
+def transit_interval(time, deflection, snap_time: float | None, depth: float | None = None,
+                     exact: bool = False) -> tuple[float, float] | None:
     """(t_leave, t_arrive) [s] of the snap crossing at snap_time (None: no snap, no interval).
 
-    time, deflection: the trajectory (every chunk; deflection [m] of the mid-span)."""
+    time, deflection: the trajectory (every chunk; deflection [m] of the mid-span).  depth: the
+    |deflection| of the state it arrives in (default the last sample's: a run's one snap).
+    exact: the times at which |deflection| passes TRANSIT_FRACTION * depth, interpolated
+    linearly between the samples (the duration a summary reports); else the samples themselves
+    (the frames a movie shows)."""
     if snap_time is None:
         return None
     t = np.asarray(time, dtype=float)
     d = np.abs(np.asarray(deflection, dtype=float))
     if len(t) == 0:
         return None
-    settled = d >= TRANSIT_FRACTION * d[-1]
+    level = TRANSIT_FRACTION * (d[-1] if depth is None else depth)
+    settled = d >= level
     before = np.nonzero(settled & (t <= snap_time))[0]
     after = np.nonzero(settled & (t >= snap_time))[0]
     t_leave = float(t[before[-1]]) if len(before) else float(t[0])
     t_arrive = float(t[after[0]]) if len(after) else float(t[-1])
+    if exact:
+        if len(before) and before[-1] + 1 < len(t):
+            t_leave = _passes(t, d, before[-1], before[-1] + 1, level)
+        if len(after) and after[0] > 0:
+            t_arrive = _passes(t, d, after[0] - 1, after[0], level)
     return t_leave, t_arrive
+
+
+def _passes(t: np.ndarray, d: np.ndarray, i: int, j: int, level: float) -> float:
+    """When |deflection| passes `level` between samples i and j (linear in between)."""
+    if d[j] == d[i]:
+        return float(t[i])
+    return float(t[i] + (t[j] - t[i]) * (level - d[i]) / (d[j] - d[i]))
 
 
 def in_transit(times, interval: tuple[float, float] | None) -> np.ndarray:

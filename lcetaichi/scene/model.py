@@ -80,7 +80,7 @@ class Light:
     column_width: float | None  # attenuation column width, m; None = engine default
     mask_offset: float  # default lab-mask centre sits this far right of mid-span, m
     pass_interval_rad: float  # light pass (and trajectory sample) every this many rad of mode 1
-    mask_edge: str = "sharp"  # lab-mask edges at the nodes: "sharp" (0 or 1) | "node" (lit fraction)
+    mask_edge: str = "node"  # lab-mask edges at the nodes: "node" (lit fraction) | "sharp" (0 or 1)
 
 
 @dataclass(frozen=True)

@@ -96,7 +96,7 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         # How a node meets a lab-mask edge: "sharp" lights it fully or not at all (the lit
         # length jumps by a node spacing as an edge passes a node); "node" lights the lit
         # fraction of the node's own spacing along the strip (the lit length exact).
-        Key("mask_edge", "mask_edge", Choice(["sharp", "node"]), "sharp"),
+        Key("mask_edge", "mask_edge", Choice(["node", "sharp"]), "node"),
     ),
     "output": (
         Key("snapshots", "snapshots", Number(ge=2, le=10000, integer=True), 40),

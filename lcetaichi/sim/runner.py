@@ -26,6 +26,7 @@ from lcetaichi.io import output
 from lcetaichi.io.results import (CHECKPOINT_FILE, RUN_DIRS, RUN_FILES, RUN_MARKERS, SUMMARY_FILE,
                                   TRAJECTORY_FILE, with_units)
 from lcetaichi.scene.model import first_lit_stage
+from lcetaichi.sim.snaps import find_snaps
 from lcetaichi.sim import checkpoint
 from lcetaichi.sim.interrupts import Interrupted, catching_signals
 from lcetaichi.sim.recorder import Recorder
@@ -35,6 +36,9 @@ from lcetaichi.sim.stages import StageLoop
 
 # Window around a snap's crossing for the energy it releases (radians of the first mode).
 SNAP_WINDOW_RADIANS = 20.0
+# the first snap's actuation figures that the summary carries at its top level
+SNAP_FIGURES = ("swing_at_fold_um", "largest_swing_um", "transit_ms", "peak_speed_mm_s",
+                "mean_power_snap_W_cm3", "mean_power_from_light_W_cm3")
 
 
 class RunInterrupted(Interrupted):
@@ -161,13 +165,11 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
     outcome = measure.snap_outcome(arrays["time"], arrays["mid_deflection"], mesh.thickness, t_start)
     energies = sim.engine.energies()
     volume = mesh.length * mesh.thickness
-    release = None
-    if outcome["snapped"] and outcome["snap_time_s"] is not None:
-        # 20 radians of the first mode: the snap's duration, in physical seconds
-        window = SNAP_WINDOW_RADIANS / sim.omega1 / sim.mech_per_second
-        stored = arrays["energy_elastic"] + arrays["energy_nematic"]
-        release = measure.energy_release(arrays["time"], stored, outcome["snap_time_s"], window)
-        release = release / volume * 1e-3  # J/m^3 -> mJ/cm^3
+    # 20 radians of the first mode: the snap's duration, in physical seconds of the light
+    window = SNAP_WINDOW_RADIANS / sim.omega1 / sim.mech_per_second
+    snaps = find_snaps(arrays, mesh.thickness, t_start, sim.mech_per_second, window, volume,
+                       light_on)
+    first = snaps[0] if outcome["snapped"] and snaps else {}
     work = solver.summary_fields(t_start)
     if light_on is None:
         work["fold_time_after_light_s"] = None
@@ -186,7 +188,10 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
         **work,
         "interrupted_at_s": interrupt.time_s if interrupt is not None else None,
         "checkpoint_time_s": interrupt.checkpoint_s if interrupt is not None else None,
-        "energy_release_mJ_cm3": release,
+        # the first snap's (every snap: `snaps`); the release from rest to rest (sim/snaps.py)
+        "energy_release_mJ_cm3": first.get("energy_release_mJ_cm3"),
+        **{key: first.get(key) for key in SNAP_FIGURES},
+        "snaps": snaps,
         "mid_deflection_um": d * 1e6,
         "length_ratio": measure.length_ratio(mesh, x),
         "thickness_ratio": measure.thickness_ratio(mesh, x),
@@ -196,6 +201,10 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
         "time_step_s": sim.dt if np.isfinite(sim.dt) else None,  # null: no explicit step taken
         "time_step_limit_s": sim.stability["dt_limit"],
         "omega1_rad_s": sim.omega1, "mech_seconds_per_second": sim.mech_per_second,
+        # how much faster the light's clock runs than the mechanics' (explicit: omega_1 tau / R;
+        # quasi-static: 1): the snap's transit, speeds and power are on the mechanics' clock,
+        # every other time on the light's
+        "light_clock_compression": 1.0 / sim.mech_per_second,
         "mesh": {"rows": mesh.ny, "elements_along": mesh.nx, "nodes": mesh.node_count,
                  "element": "Q9 (9-node quadratic quadrilateral), mean-dilatation bulk"},
         "warnings": sim.warnings,
