@@ -24,6 +24,9 @@ CASES = {  # name: the scene keys it sets
     "node-2um": ['light.mask_edge="node"', "light.mask_offset_um=2"],
     "sharp-2um": ['light.mask_edge="sharp"', "light.mask_offset_um=2"],
     "node-8um": ['light.mask_edge="node"', "light.mask_offset_um=8"],
+    # elements twice as long along the strip (mesh.aspect 4, default 2): half the elements
+    "node-8um-aspect4": ['light.mask_edge="node"', "light.mask_offset_um=8", "mesh.aspect=4"],
+    "node-2um-aspect4": ['light.mask_edge="node"', "light.mask_offset_um=2", "mesh.aspect=4"],
 }
 # (summary field, column title, the error the `fine` preset must meet: 1 % for times, 3 % else)
 FIGURES = [("snap_time_after_light_s", "snap after light-on [s]", 0.01),

@@ -21,7 +21,7 @@ __all__ = ["ArgumentError", "MAX_RANGE_VALUES", "PRESET_HELP", "parse_number", "
            "number_type", "range_type", "bounds_text", "OneLineParser", "one_line"]
 
 # --preset's help in every command (the presets themselves: lcetaichi.scene.presets)
-PRESET_HELP = ("speed/accuracy preset: draft, standard or fine (quasi-static, rows 2 / 3 / 4); "
+PRESET_HELP = ("speed/accuracy preset: draft, standard or fine (quasi-static, rows 2 / 4 / 6); "
                "explicit-draft, explicit-standard or explicit-fine (the explicit solver)")
 
 # More values than this on one range is a typo (a grid of 1e5 FE runs is already days).

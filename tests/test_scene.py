@@ -166,14 +166,16 @@ def test_bad_overrides(tmp_path, override, words):
 def test_presets():
     assert set(PRESETS) == {"draft", "standard", "fine", "explicit-draft", "explicit-standard", "explicit-fine"}
     default = scene_from_dict({})
-    for rows, name in enumerate(("draft", "standard", "fine"), start=2):
+    # quasi-static at the full bulk modulus, the light at the physical clock; standard and
+    # fine with long elements (the energies converge with the rows, not the element length)
+    for name, rows, aspect, explicit_rows in (("draft", 2, 2.0, 2), ("standard", 4, 4.0, 3),
+                                              ("fine", 6, 4.0, 4)):
         scene = scene_from_dict({}, overrides=apply_preset(name))
-        # quasi-static at the full bulk modulus, the light at the physical clock
-        assert scene.mesh.rows == rows and scene.dynamics.solver == "quasistatic"
-        assert scene.dynamics.bulk_scaling == 1.0
+        assert (scene.mesh.rows, scene.mesh.aspect) == (rows, aspect)
+        assert scene.dynamics.solver == "quasistatic" and scene.dynamics.bulk_scaling == 1.0
         assert scene.dynamics.cis_step == default.dynamics.cis_step
         explicit = scene_from_dict({}, overrides=apply_preset("explicit-" + name))
-        assert explicit.mesh.rows == rows and explicit.dynamics.solver == "explicit"
+        assert explicit.mesh.rows == explicit_rows and explicit.dynamics.solver == "explicit"
     fine = scene_from_dict({}, overrides=apply_preset("explicit-fine"))
     # explicit-fine is the explicit speed-accuracy table's reference: every knob at its accurate default
     assert (fine.mesh, fine.light, fine.dynamics) == (default.mesh, default.light, default.dynamics)
