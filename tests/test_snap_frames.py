@@ -138,6 +138,8 @@ def test_transit_interval_is_where_the_deflection_is_below_the_fraction():
     assert 0.44 <= lo <= 0.45 and 0.55 <= hi <= 0.56  # the samples at |d| >= 0.5 either side
     assert list(in_transit([0.43, 0.46, 0.5, 0.54, 0.57], (lo, hi))) == [False, True, True, True, False]
     assert transit_interval(t, d, None) is None and not in_transit([0.5], None).any()
+    # exact: where |d| passes 0.5, between the samples (a summary's transit_ms)
+    assert transit_interval(t, d, 0.5, exact=True) == pytest.approx((0.45, 0.55), abs=1e-12)
 
 
 def test_frames_put_at_least_twelve_in_transit_and_stay_in_the_window():
@@ -166,9 +168,9 @@ def test_snap_gif_has_twelve_frames_in_transit(tmp_path):
     with np.load(out / "trajectory.npz") as a:
         interval = transit_interval(a["time"], a["mid_deflection"], summary["snap_time_s"])
         snap_time = a["snap_time"]
-    written = render.render_run(out, frames=30)
+    written = render.render_run(out, frames=20)
     gif = iio.imread(out / "run.gif", index=None)
-    assert len(gif) == len(written["indices"]) <= 30
+    assert len(gif) == len(written["indices"]) <= 20
     moving = in_transit(snap_time[written["indices"]], interval)
     assert moving.sum() >= 12, f"{moving.sum()} frames in transit {interval}"
     assert gif.shape[2] == 800  # readable on a laptop
