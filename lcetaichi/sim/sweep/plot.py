@@ -71,7 +71,9 @@ def _analytic_setup(defn: SweepDefinition, x_key: str, y_key: str | None):
         raise SweepError(f"--analytic: strip.boundary = {strip['boundary']!r}; the beam model "
                          f"needs clamped or pinned ends")
     span = strip["length_um"] * (1.0 - strip["prestrain"])
-    offset = 0.0 if stage.get("center_um") is None else stage["center_um"] - 0.5 * span
+    # the FE scene's own imperfection: its mask centre, else mid-span + light.mask_offset_um
+    offset = (raw["light"]["mask_offset_um"] if stage.get("center_um") is None
+              else stage["center_um"] - 0.5 * span)
     setup = BeamSetup(length_um=strip["length_um"], thickness_um=strip["thickness_um"],
                       prestrain=strip["prestrain"], ends=strip["boundary"], mask=stage["mask"],
                       offset_um=offset, shear_modulus_kPa=material["shear_modulus_kPa"],
@@ -115,7 +117,15 @@ def _overlay_analytic(ax, defn: SweepDefinition, x_key: str, y_key: str | None, 
                 colors=["#ffffff00", "#f4a582"], zorder=0)
     if d.snap.any() and (~d.snap).any():
         ax.contour(I, W, d.snap.astype(float), levels=[0.5], colors="k", linewidths=1.0, zorder=1)
-    handle = Patch(facecolor="#f4a582", edgecolor="k", label="beam model: snap")
+    # the two models' terms on the figure: the beam model's light is steady (its states at
+    # each intensity), the FE's lasts the stage
+    lit = defn.base_scene["stages"][int(STAGE_KEY.match(x_key).group(1))].get("duration")
+    handle = Patch(facecolor="#f4a582", edgecolor="k",
+                   label=f"beam model: snap (steady light, offset {setup.offset_um:g} µm)")
+    lit_text = f"{lit:g} s of light" if isinstance(lit, (int, float)) else "light until steady"
+    ax.annotate(f"FE: {lit_text}, mask offset {setup.offset_um:g} µm; "
+                f"beam model: steady light, the same offset", (0.0, -0.16),
+                xycoords="axes fraction", fontsize=7, color="0.3", annotation_clip=False)
     branch = initial_branch(setup.mask)
     report = {
         "setup": setup.to_dict(), "initial_state": branch, "scene_initial_state": initial,
