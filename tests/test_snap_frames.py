@@ -212,6 +212,18 @@ def test_render_size_dpi_and_window(tmp_path):
     assert times.min() >= 0.2 and times.max() <= 0.7
 
 
+def test_render_out_leaves_the_runs_own_frames(tmp_path):
+    run = tmp_path / "run"
+    make_run(run, snapshots=9)
+    own = render.render_run(run, frames=2)
+    before = {f: f.read_bytes() for f in [*own["frames"], run / "run.gif", run / "latest.png"]}
+    proc = lcetaichi_render(run, "--frames", "3", "--size", "640x400", "--out", str(tmp_path / "again"))
+    assert proc.returncode == 0, proc.stderr
+    assert len(list((tmp_path / "again" / "frames").iterdir())) == 3
+    assert (tmp_path / "again" / "run.gif").exists() and (tmp_path / "again" / "latest.png").exists()
+    assert {f: f.read_bytes() for f in before} == before  # the run's own, untouched
+
+
 def test_fewer_frames_than_asked_is_said_on_stderr(tmp_path):
     make_run(tmp_path, snapshots=9)
     proc = lcetaichi_render(tmp_path, "--frames", "60")

@@ -432,9 +432,10 @@ def frames_from_run(run_dir, count: int, **kwargs) -> list[np.ndarray]:
 
 def render_run(run_dir, frames: int | None = None, fps: float = 10.0, t_from: float | None = None,
                t_to: float | None = None, dpi: int = 100,
-               size_px: tuple[int, int] | None = None) -> dict:
+               size_px: tuple[int, int] | None = None, out_dir=None) -> dict:
     """Draw a finished (or killed) run: frames/frame_0000.png ..., run.gif and latest.png (the
-    last snapshot) in the run folder.  frames: how many (default the scene's output.frames;
+    last snapshot) in the run folder, or in out_dir (made if missing; the run's own are then
+    left as they are).  frames: how many (default the scene's output.frames;
     0 = only latest.png), spread in time over [t_from, t_to] (run time, s; default the whole
     run) with at least MIN_TRANSIT_FRAMES in a snap's transit; dpi and size_px (W, H pixels;
     default 800 px wide at 100 dpi, the height fitting the view).  When fewer frames than asked
@@ -463,7 +464,8 @@ def render_run(run_dir, frames: int | None = None, fps: float = 10.0, t_from: fl
               + f"; {advice}", file=sys.stderr)
     images = [run.render(i, size=size, dpi=dpi) for i in picked]
     ms = 1e3 * (time.perf_counter() - t0) / max(1, len(images))
-    out = run.run_dir
+    out = run.run_dir if out_dir is None else Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     written = {"latest": save_png(out / LATEST_FILE, images[-1]), "frames": [], "gif": None,
                "indices": picked}
     if frames > 0:
@@ -583,8 +585,8 @@ def _cmd_render(args) -> int:
                                 str(run_dir / TRAJECTORY_FILE))
     with np.load(run_dir / TRAJECTORY_FILE) as data:
         end = float(data["time"][-1]) if len(data["time"]) else 0.0
-    written = render_run(run_dir, **render_options(args, end))
-    print(f"{run_dir}: {len(written['frames'])} frames, latest.png"
+    written = render_run(run_dir, **render_options(args, end), out_dir=args.out)
+    print(f"{args.out or run_dir}: {len(written['frames'])} frames, latest.png"
           f"{', run.gif' if written['gif'] else ''} ({written['ms_per_frame']:.0f} ms/frame)",
           file=sys.stderr)
     return 0
@@ -610,4 +612,7 @@ def register(subparsers) -> None:
     p.add_argument("--size", default=None, metavar="WxH",
                    help="frame size in pixels (default 800 wide, the height fitting the strip)")
     p.add_argument("--fps", type=float, default=10.0, help="GIF frame rate (default 10)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="write the frames, run.gif and latest.png here (default: the run "
+                        "folder, replacing its own)")
     p.set_defaults(func=_cmd_render)
