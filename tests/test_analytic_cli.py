@@ -101,9 +101,14 @@ def test_threshold(tmp_path, capsys):
     meta = json.loads((tmp_path / "threshold_screen_intensity.json").read_text())
     assert meta["fold"] == pytest.approx(30.3, abs=1.0)
     # printed to 4 significant figures with the unit (the JSON keeps every digit)
-    first = capsys.readouterr().out.splitlines()[0]
-    assert first.startswith(f"fold: {meta['fold']:.4g} mW/cm²  eigenvalue crossing: "), first
-    assert str(meta["fold"]) not in first
+    said, second = capsys.readouterr().out.splitlines()[:2]
+    assert second.startswith(f"fold: {meta['fold']:.4g} mW/cm²  eigenvalue crossing: "), second
+    assert str(meta["fold"]) not in second
+    # the threshold is the first of the two the continuation met, and it says which
+    first = min(v for v in (meta["fold"], meta["instability"]) if v is not None)
+    assert meta["threshold"] == first
+    assert said == f"threshold: {first:.4g} mW/cm²: {meta['criterion']}"
+    assert ("eigenvalue" in meta["criterion"]) == (first == meta["instability"])
     assert meta["inputs"]["setup"]["offset_um"] == 2.0
     assert meta["inputs"]["free_strip_table_name"] == "fe"
 

@@ -185,7 +185,9 @@ def cmd_threshold(args: argparse.Namespace) -> int:
     write_json(out / f"{stem}.json", rep)
     plot_branch(rep, out / f"{stem}.png")
     unit = UNITS[args.parameter]
-    print(f"fold: {_quantity(rep['fold'], unit)}  eigenvalue crossing: "
+    print(f"threshold: {_quantity(rep['threshold'], unit)}"
+          + (f": {rep['criterion']}" if rep["criterion"] else "")
+          + f"\nfold: {_quantity(rep['fold'], unit)}  eigenvalue crossing: "
           f"{_quantity(rep['instability'], unit)}  ({rep['stop_reason']})")
     print(f"wrote {out / stem}.{{csv,json,png}}")
     return 0

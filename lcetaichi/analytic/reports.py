@@ -160,6 +160,12 @@ def phase_report(setup: BeamSetup, intensities: np.ndarray, widths: np.ndarray,
     }
 
 
+# what gave a threshold (threshold_report's "criterion")
+CRITERIA = {"instability": "the initial state loses stability (its lowest constrained "
+                           "eigenvalue crosses zero)",
+            "fold": "the initial state's branch folds (past it the state does not exist)"}
+
+
 def threshold_report(setup: BeamSetup, parameter: str, start: float, end: float,
                      table: FreeStripTable | None = None, n_elements: int = DEFAULT_ELEMENTS
                      ) -> dict:
@@ -168,9 +174,15 @@ def threshold_report(setup: BeamSetup, parameter: str, start: float, end: float,
     t0 = time.perf_counter()
     b = snap_threshold(setup, parameter, start, end, table, n_elements)
     pts = b.points
+    # the threshold is whichever the continuation from `start` meets first: past an eigenvalue
+    # crossing the state is unstable (it snaps there), past a fold it no longer exists
+    met = [(abs(v - start), v, why) for v, why in ((b.instability, CRITERIA["instability"]),
+                                                   (b.fold, CRITERIA["fold"])) if v is not None]
+    first = min(met) if met else (None, None, None)
     return {
         "inputs": inputs_of(setup, table, parameter=parameter, start=start, end=end,
                             n_elements=n_elements),
+        "threshold": first[1], "criterion": first[2],
         "fold": b.fold, "instability": b.instability, "eigenvalue_at_fold": b.eigenvalue_at_fold,
         "stop_reason": b.stop_reason,
         "columns": {"parameter": np.array([p.parameter for p in pts]),
