@@ -62,16 +62,20 @@ def _stage_lines(ax, time, stage, names: dict | None = None, label: bool = True)
     names = names or {}
     starts = [0] + [int(i) + 1 for i in np.nonzero(np.diff(stage) != 0)[0]]
     trans = blended_transform_factory(ax.transData, ax.transAxes)
+    begins = [time[i - 1] if i > 0 else time[0] for i in starts]
     for n, i in enumerate(starts):
-        t0 = time[i - 1] if i > 0 else time[0]
+        t0 = begins[n]
         if i > 0:
             ax.axvline(t0, color="0.6", lw=0.8, ls=":")
-        if label:
+        # a stage of no length (a quasi-static dark relax is one equilibrium) shares its
+        # line with the next: only the next is named there, not two labels on top of each other
+        if label and not (n + 1 < len(starts) and begins[n + 1] == t0):
             k = int(stage[i])
             # the first in the margin before the start (a preparation stage is often short),
             # every other one just after its line
             ax.text(t0, 0.97, names.get(k, f"stage {k}"), transform=trans, rotation=90,
-                    ha="right" if n == 0 else "left", va="top", fontsize=7, color="0.35")
+                    ha="right" if t0 == time[0] and n == 0 else "left", va="top", fontsize=7,
+                    color="0.35")
 
 
 def plot_extraction(what: str, data: dict, path, summary: dict | None = None) -> Path:
