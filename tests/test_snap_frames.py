@@ -142,6 +142,12 @@ def test_transit_interval_is_where_the_deflection_is_below_the_fraction():
     assert transit_interval(t, d, 0.5, exact=True) == pytest.approx((0.45, 0.55), abs=1e-12)
 
 
+def test_the_slow_motion_factor_is_the_frame_interval_over_the_time_between_frames():
+    # frames 20 us apart in the snap, shown at 10 frames a second: 0.1 s / 20 us
+    assert render.slow_motion_factor([1.0, 1.00002, 1.00004, 1.00006], fps=10) == pytest.approx(5000)
+    assert render.slow_motion_factor([1.0], fps=10) is None
+
+
 def test_frames_put_at_least_twelve_in_transit_and_stay_in_the_window():
     snaps = np.sort(np.concatenate([np.linspace(0, 10, 30), np.linspace(4.9, 5.1, 40)]))
     picked = pick_frames(snaps, 40, (4.95, 5.05))

@@ -229,8 +229,9 @@ def _draw_labels(fig, ax, time_text, title, scale_bar_um, view, size, panel=Fals
 
 
 def _draw_snap_badge(ax) -> None:
-    """The red "snap" label of the frames in transit between the two states."""
-    ax.text(0.985, 0.83, "snap", transform=ax.transAxes, ha="right", va="top", fontsize=14,
+    """The red "snap" label of the frames in transit between the two states (below the time
+    label's three lines: the times and the slow-motion factor)."""
+    ax.text(0.985, 0.76, "snap", transform=ax.transAxes, ha="right", va="top", fontsize=14,
             fontweight="bold", color="white", zorder=7,
             bbox=dict(boxstyle="round,pad=0.25", facecolor="tab:red", edgecolor="none"))
 
@@ -368,13 +369,34 @@ def write_gif(path, images, fps: float = 10.0, loop: int = 0) -> Path:
 # --------------------------------------------------------------------------------------------
 # Whole runs
 
-def _frame_time_text(t: float, light_on: float | None) -> str:
-    """'t = 0.467 s after light on' (run time below), or 'before light' for the dark start."""
+def _frame_time_text(t: float, light_on: float | None, slow_motion: float | None = None) -> str:
+    """'t = 0.467 s after light on' (run time below), or 'before light' for the dark start.
+    slow_motion: a frame of a snap, shown that many times slower than it happened: the times
+    to 0.01 ms (a snap lasts a fraction of a millisecond) and the factor below them."""
+    digits = 3 if slow_motion is None else 5
     if light_on is None:
-        return f"t = {t:.3f} s"
-    if t < light_on - 1e-12:
-        return f"before light\nrun time {t:.3f} s"
-    return f"t = {t - light_on:.3f} s after light on\nrun time {t:.3f} s"
+        text = f"t = {t:.{digits}f} s"
+    elif t < light_on - 1e-12:
+        text = f"before light\nrun time {t:.{digits}f} s"
+    else:
+        text = f"t = {t - light_on:.{digits}f} s after light on\nrun time {t:.{digits}f} s"
+    if slow_motion is not None:
+        text += f"\nslow motion ×{_two_figures(slow_motion)}"
+    return text
+
+
+def _two_figures(value: float) -> str:
+    """3140.6 -> '3,100', 0.47 -> '0.47': a factor to two significant figures."""
+    rounded = float(f"{value:.2g}")
+    return f"{rounded:,.0f}" if rounded >= 10 else f"{rounded:g}"
+
+
+def slow_motion_factor(times, fps: float) -> float | None:
+    """How much slower than real time a movie shows the frames at `times` [s] (those of a
+    snap's transit), at fps frames a second: None without two of them."""
+    steps = np.diff(np.asarray(times, dtype=float))
+    steps = steps[steps > 0]
+    return None if len(steps) == 0 else float((1.0 / fps) / np.median(steps))
 
 
 class _RunFrames:
@@ -416,8 +438,10 @@ class _RunFrames:
         clamps = mid_surface_ends(a["node_X"], x) if self.clamped else None
         kwargs.setdefault("size", frame_size(self.view, panel=True))
         kwargs.setdefault("panel", True)
-        kwargs.setdefault("time_text", _frame_time_text(t, self.light_on))
-        kwargs.setdefault("snap", bool(in_transit([t], self.transit)[0]))
+        slow = kwargs.pop("slow_motion", None)  # the movie's, for its frames of the snap
+        moving = bool(in_transit([t], self.transit)[0])
+        kwargs.setdefault("time_text", _frame_time_text(t, self.light_on, slow if moving else None))
+        kwargs.setdefault("snap", moving)
         return render_frame(a["node_X"], a["elem_nodes"], x, a["snap_cis"][i], t, lit=lit,
                             screens=screens, clamps=clamps, title=title, view=self.view,
                             material=material, **kwargs)
@@ -462,7 +486,9 @@ def render_run(run_dir, frames: int | None = None, fps: float = 10.0, t_from: fl
               f"{len(run.snap_time)} snapshots"
               + ("" if t_from is None and t_to is None else " (fewer in the --from/--to window)")
               + f"; {advice}", file=sys.stderr)
-    images = [run.render(i, size=size, dpi=dpi) for i in picked]
+    moving = in_transit(run.snap_time[picked], run.transit)
+    slow = slow_motion_factor(run.snap_time[picked][moving], fps) if frames > 0 else None
+    images = [run.render(i, size=size, dpi=dpi, slow_motion=slow) for i in picked]
     ms = 1e3 * (time.perf_counter() - t0) / max(1, len(images))
     out = run.run_dir if out_dir is None else Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
