@@ -247,6 +247,12 @@ def test_fewer_frames_than_asked_is_said_on_stderr(tmp_path):
     proc = lcetaichi_render(tmp_path, "--frames", "60")
     assert [line for line in proc.stderr.splitlines() if line.startswith("lcetaichi: note:")] == [
         "lcetaichi: note: 60 frames asked, 9 drawn: the run kept 9 snapshots; every one the run took"]
+    # nothing asked: the count is the scene's, and the note says so
+    summary["scene"]["output"]["frames"] = 40
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    proc = lcetaichi_render(tmp_path)
+    assert [line for line in proc.stderr.splitlines() if line.startswith("lcetaichi: note:")] == [
+        "lcetaichi: note: output.frames = 40, 9 drawn: the run kept 9 snapshots; every one the run took"]
 
 
 def test_frame_labels_time_since_light_on():

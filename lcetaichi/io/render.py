@@ -248,7 +248,7 @@ def _draw_legend(fig, ax, lit, screens, clamps, material, size) -> None:
     else:
         handles.append(Patch(facecolor="white", edgecolor="0.6", label="light off"))
     if screens:
-        handles.append(Patch(color=SCREEN_COLOR, label="mask: opaque (screen)"))
+        handles.append(Patch(color=SCREEN_COLOR, label="opaque mask"))  # an aperture's or a screen's
     if clamps:
         handles.append(Patch(color=CLAMP_COLOR, label="clamp"))
     if material:
@@ -468,6 +468,7 @@ def render_run(run_dir, frames: int | None = None, fps: float = 10.0, t_from: fl
     import sys
 
     run = _RunFrames(run_dir)
+    asked = frames is not None  # by the caller, else the scene's output.frames
     if frames is None:
         frames = int((run.scene or {}).get("output", {}).get("frames", 40))
     size = (frame_size(run.view, panel=True) if size_px is None
@@ -482,7 +483,8 @@ def render_run(run_dir, frames: int | None = None, fps: float = 10.0, t_from: fl
         capacity = int((run.scene or {}).get("output", {}).get("snapshots", 0))
         advice = ("raise output.snapshots for more" if 2 * len(run.snap_time) >= capacity
                   else "every one the run took")
-        print(f"lcetaichi: note: {frames} frames asked, {len(picked)} drawn: the run kept "
+        print(f"lcetaichi: note: {f'{frames} frames asked' if asked else f'output.frames = {frames}'}"
+              f", {len(picked)} drawn: the run kept "
               f"{len(run.snap_time)} snapshots"
               + ("" if t_from is None and t_to is None else " (fewer in the --from/--to window)")
               + f"; {advice}", file=sys.stderr)
