@@ -74,12 +74,30 @@ def _interrupted_line(args: argparse.Namespace, scene, out_dir: Path, stop: Keyb
           f"{frames}", file=sys.stderr)
 
 
+def _note_added_stages(path, overrides) -> None:
+    """Say so when --set appends stages (stages.K with K the file's count of [[stages]]): a
+    user who counts stages from 1, as the progress line does, may not have meant to."""
+    import re
+    import tomllib
+
+    in_file = len(tomllib.loads(Path(path).read_text(encoding="utf-8")).get("stages", []))
+    touched = {int(m.group(1)) for o in overrides
+               if (m := re.match(r"\s*stages\.(\d{1,9})\.", o))}
+    added = sorted(k for k in touched if k >= in_file)
+    if added and in_file:
+        print(f"lcetaichi: note: --set added {', '.join(f'stages.{k}' for k in added)}: "
+              f"{Path(path).name} has {in_file} stage{'s' * (in_file > 1)}, stages.0 to "
+              f"stages.{in_file - 1} (numbered from 0)", file=sys.stderr)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from lcetaichi.scene.presets import apply_preset
     from lcetaichi.scene.schema import load_scene
 
     overrides = (apply_preset(args.preset) if args.preset else []) + list(args.set)
     scene = load_scene(args.scene, overrides)
+    if not args.quiet:
+        _note_added_stages(args.scene, overrides)
     if args.resume and args.out and Path(args.out) != Path(args.resume):
         raise LceError(f"--resume {args.resume} and --out {args.out} disagree: a resumed run "
                          f"continues in its own folder")

@@ -101,6 +101,18 @@ def fake_runner(monkeypatch):
     return module
 
 
+def test_a_stage_added_by_set_is_said(tmp_path, monkeypatch, fake_runner, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "two.toml").write_text('[[stages]]\nduration = 0.1\n[[stages]]\nlight = "off"\n'
+                                       'duration = 0.1\n')
+    assert cli.main(["run", "two.toml", "--set", "stages.1.duration=0.2"]) == 0
+    assert "note" not in capsys.readouterr().err  # a stage the file has: nothing to say
+    assert cli.main(["run", "two.toml", "--set", "stages.2.duration=0.2"]) == 0
+    assert ("lcetaichi: note: --set added stages.2: two.toml has 2 stages, stages.0 to stages.1 "
+            "(numbered from 0)") in capsys.readouterr().err
+    assert len(fake_runner.calls[-1]["scene"].stages) == 3
+
+
 def test_run_passes_scene_out_dir_and_options(tmp_path, monkeypatch, fake_runner):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "demo.toml").write_text("[strip]\nprestrain = 0.2\n")
