@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from lcetaichi.analytic.cli import register
-from lcetaichi.analytic.fe_overlay import read_fe_final_shape, read_fe_sweep
+from lcetaichi.analytic.fe_overlay import lit_stage_end, read_fe_final_shape, read_fe_shape, read_fe_sweep
 
 
 def _run(*argv):
@@ -73,6 +73,32 @@ def test_shapes_with_fe_overlay(tmp_path):
         assert all(r["wavelength_material_um"] > 0 for r in regions)
         assert isinstance(st["large_angle"]["stable"], bool)
     assert meta["fe_run"] == str(run)
+
+
+def test_shapes_compares_with_the_fe_state_at_the_end_of_the_lit_stage(tmp_path, capsys):
+    """The beam model's light is steady: the FE shape to set beside it is the one at the end of
+    the lit stage (summary.json), not the last snapshot after a dark stage."""
+    run = tmp_path / "run"
+    run.mkdir()
+    X = np.linspace(0, 1000e-6, 51)
+    node_X = np.concatenate([np.stack([X, np.full_like(X, y)], 1) for y in (0, 15e-6, 30e-6)])
+    x = 0.7 * node_X[:, 0]
+    bump = np.sin(np.pi * x / 700e-6) ** 2
+    shapes = [node_X] + [np.stack([x, node_X[:, 1] + a * bump], 1) for a in (100e-6, 200e-6, 300e-6)]
+    np.savez_compressed(run / "trajectory.npz", snap_x=np.stack(shapes), node_X=node_X,
+                        mid_surface=np.arange(51, 102), snap_time=np.array([0.0, 1.0, 3.0, 5.0]))
+    (run / "summary.json").write_text(json.dumps({
+        "light_on_s": 0.0, "stages": [{"end_time_s": 0.0}, {"end_time_s": 3.0}, {"end_time_s": 5.0}]}))
+    assert lit_stage_end(run) == 3.0
+    fx, fy, t = read_fe_shape(run)
+    assert t == 3.0 and fy.max() == pytest.approx(200.0, rel=1e-3)  # lit end, not the dark end
+    assert read_fe_shape(run, at_s=1.5)[2] == 1.0  # the last at or before the time asked
+    assert read_fe_final_shape(run)[1].max() == pytest.approx(300.0, rel=1e-3)
+    out = tmp_path / "out"
+    assert _run("analytic", "shapes", "--mask", "aperture", "--width-um", "400", "--intensity",
+                "60", "--run", str(run), "--elements", "40", "--out", str(out)) == 0
+    assert "FE shape: " + str(run) + " at t = 3 s (the end of its lit stage" in capsys.readouterr().out
+    assert json.loads((out / "shapes_aperture_400um_60mWcm2.json").read_text())["fe_time_s"] == 3.0
     assert (out / "shapes_aperture_400um_60mWcm2.png").stat().st_size > 0
 
 

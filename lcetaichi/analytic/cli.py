@@ -32,6 +32,7 @@ _POSITIVE_UM = number_type(above=0, unit="µm")
 _INTENSITY = number_type(at_least=0, unit="mW/cm²")
 _INTENSITIES = range_type(at_least=0, unit="mW/cm²")
 _WIDTHS = range_type(above=0, unit="µm")
+_RUN_TIME = number_type(at_least=0, unit="s")
 
 
 def _setup_from(args: argparse.Namespace, **fixed):
@@ -101,7 +102,7 @@ def _cmd_energies(args: argparse.Namespace) -> int:
 
 
 def _cmd_shapes(args: argparse.Namespace) -> int:
-    from lcetaichi.analytic.fe_overlay import read_fe_final_shape
+    from lcetaichi.analytic.fe_overlay import read_fe_shape
     from lcetaichi.io.output import write_columns_csv, write_json
     from lcetaichi.analytic.plots import plot_shapes
     from lcetaichi.analytic.reports import shapes_report
@@ -113,7 +114,10 @@ def _cmd_shapes(args: argparse.Namespace) -> int:
         raise LceError(f"analytic shapes: the beam model finds neither an up nor a down state at "
                        f"prestrain {setup.prestrain:g}, {setup.mask} {setup.width_um:g} µm, "
                        f"{setup.intensity_mW_cm2:g} mW/cm²; nothing written")
-    fe = read_fe_final_shape(args.run) if args.run else None
+    fe, fe_time = None, None
+    if args.run:
+        fx, fy, fe_time = read_fe_shape(args.run, args.at)
+        fe = (fx, fy)
     out = Path(args.out)
     stem = f"shapes_{setup.mask}_{setup.width_um:g}um_{setup.intensity_mW_cm2:g}mWcm2"
     curves = {}
@@ -122,7 +126,7 @@ def _cmd_shapes(args: argparse.Namespace) -> int:
             for key, arr in arrays.items():
                 curves[f"{br}_{kind}_{key}"] = arr
     write_json(out / f"{stem}.json", {k: v for k, v in rep.items() if k != "curves"}
-               | {"curves": curves, "fe_run": args.run})
+               | {"curves": curves, "fe_run": args.run, "fe_time_s": fe_time})
     length = max(len(v) for v in curves.values())
     padded = {k: list(v) + [float("nan")] * (length - len(v)) for k, v in curves.items()}
     write_columns_csv(out / f"{stem}.csv", padded,
@@ -137,6 +141,10 @@ def _cmd_shapes(args: argparse.Namespace) -> int:
     print(f"(B0/L0: the dark strip's bending stiffness B0 = E' h0³/12 over its length; "
           f"1 B0/L0 = {scale['energy_unit_uJ_per_m_width']:.3g} µJ per metre of width "
           f"= {scale['energy_unit_mJ_cm3']:.3g} mJ/cm³ of strip)")
+    if args.run:
+        print(f"FE shape: {args.run} at t = "
+              + ("(the last snapshot)" if fe_time is None else f"{fe_time:.4g} s")
+              + ("" if args.at is not None else " (the end of its lit stage; --at T for another)"))
     print(f"wrote {out / stem}.{{csv,json,png}}")
     return 0
 
@@ -307,6 +315,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--width-um", type=_POSITIVE_UM, required=True, help="mask width (µm, > 0)")
     p.add_argument("--intensity", type=_INTENSITY, required=True, help="intensity (mW/cm², >= 0)")
     p.add_argument("--run", metavar="DIR", help="FE run folder to overlay (DIR/trajectory.npz)")
+    p.add_argument("--at", metavar="T", type=_RUN_TIME, default=None,
+                   help="run time (s) of the FE snapshot to overlay: the last at or before it "
+                        "(default: the end of the run's lit stage, where the light is still on)")
     p.set_defaults(func=_cmd_shapes)
 
     p = sub.add_parser("phase", help="snap phase diagram over intensity x width")

@@ -4,8 +4,9 @@ The contract the FE side conforms to:
 
 * ``RUN_DIR/trajectory.npz`` is an FE run folder's trajectory (see ``recorder.Recorder``): node
   positions ``snap_x`` of shape ``(n_snapshots, n_nodes, 2)`` in metres, the mid-surface node
-  ids ``mid_surface`` and the reference positions ``node_X``; the LAST snapshot's mid-surface is
-  returned in um, lab frame, ``x`` from the left clamp (x = 0) and ``y`` up (away from the
+  ids ``mid_surface``, the reference positions ``node_X`` and the times ``snap_time``; the
+  mid-surface of the snapshot at a chosen time (default the end of the lit stage, from
+  ``summary.json``; `read_fe_final_shape`: the last) is returned in um, lab frame, ``x`` from the left clamp (x = 0) and ``y`` up (away from the
   light) from the clamp line (the reference mid-surface, y = h0/2).
 * a sweep's results CSV has the columns ``intensity_mW_cm2``, ``width_um`` and ``snapped``
   (1/0 or true/false); an optional ``mask`` column (aperture/screen) filters the rows.
@@ -20,29 +21,61 @@ import numpy as np
 
 from lcetaichi.errors import LceError
 
-__all__ = ["read_fe_final_shape", "read_fe_sweep"]
+__all__ = ["lit_stage_end", "read_fe_shape", "read_fe_final_shape", "read_fe_sweep"]
 
 
 class FeOverlayError(LceError, ValueError):
     """FE output that the overlay cannot read."""
 
 
-def read_fe_final_shape(run_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """(x_um, y_um) of the mid-surface in the last snapshot of an FE run folder."""
+def lit_stage_end(run_dir: str | Path) -> float | None:
+    """The run time [s] at which the light's first stage ended (summary.json: the first stage
+    to end after light-on), the state the beam model's steady light compares with; None
+    without a summary, a light-on time or such a stage."""
+    import json
+
+    try:
+        summary = json.loads((Path(run_dir) / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    on = summary.get("light_on_s")
+    ends = [r.get("end_time_s") for r in summary.get("stages") or []]
+    later = [t for t in ends if on is not None and t is not None and t > on]
+    return float(later[0]) if later else None
+
+
+def read_fe_shape(run_dir: str | Path, at_s: float | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, float | None]:
+    """(x_um, y_um, time_s) of the mid-surface in the snapshot of an FE run folder nearest to
+    run time at_s (default: the end of the light's first stage, `lit_stage_end`; without one,
+    the last snapshot)."""
     path = Path(run_dir) / "trajectory.npz"
     try:
         with np.load(path) as data:
             snap = np.asarray(data["snap_x"], float)
             ids = np.asarray(data["mid_surface"], int)
             node_X = np.asarray(data["node_X"], float)
+            times = np.asarray(data["snap_time"], float) if "snap_time" in data.files else None
     except (OSError, KeyError, ValueError) as exc:
         raise FeOverlayError(f"cannot read the FE snapshots from {path}: {exc}") from exc
     if snap.ndim != 3 or snap.shape[0] == 0 or snap.shape[2] != 2:
         raise FeOverlayError(f"{path}: snap_x must have shape (snapshots, nodes, 2)")
+    at = lit_stage_end(run_dir) if at_s is None else float(at_s)
+    i = len(snap) - 1
+    if at is not None and times is not None and len(times) == len(snap):
+        # the last snapshot at or before the time (a snapshot after it is another state)
+        before = np.nonzero(times <= at + 1e-12)[0]
+        i = int(before[-1]) if len(before) else 0
     clamp_line = node_X[ids, 1].mean()  # the reference mid-surface height, h0/2
-    x, y = snap[-1][ids, 0] * 1e6, (snap[-1][ids, 1] - clamp_line) * 1e6
+    x, y = snap[i][ids, 0] * 1e6, (snap[i][ids, 1] - clamp_line) * 1e6
     keep = np.isfinite(x) & np.isfinite(y)
-    return x[keep], y[keep]
+    return x[keep], y[keep], (None if times is None or len(times) != len(snap) else float(times[i]))
+
+
+def read_fe_final_shape(run_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(x_um, y_um) of the mid-surface in the last snapshot of an FE run folder."""
+    x, y, _t = read_fe_shape(run_dir, at_s=float("inf"))
+    return x, y
 
 
 def read_fe_sweep(path: str | Path, mask: str | None = None) -> dict[str, np.ndarray]:
