@@ -40,7 +40,7 @@ def trajectory(times, snaps_at=(T0,), equilibria=True, back=False):
 
 
 def _snaps(arrays, light_on=0.5):
-    return find_snaps(arrays, THICKNESS, light_on, 1.0, 20 * T, VOLUME, light_on)
+    return find_snaps(arrays, THICKNESS, light_on, 1.0, 20 * T, VOLUME)
 
 
 def test_a_snap_in_closed_form():

@@ -11,7 +11,7 @@ import pytest
 from lcetaichi.scene.schema import scene_from_dict
 from lcetaichi.sim import runner
 
-ROUND_OFF = 1e-11  # of the largest coordinate; the offset run's asymmetry is ~1e-4 of it
+ROUND_OFF = 1e-11  # of the largest coordinate (measured 3e-13); the 2 µm run's is 0.42
 
 
 def _scene(solver: str, edge: str, offset_um: float):

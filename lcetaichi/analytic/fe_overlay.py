@@ -46,9 +46,9 @@ def lit_stage_end(run_dir: str | Path) -> float | None:
 
 def read_fe_shape(run_dir: str | Path, at_s: float | None = None
                   ) -> tuple[np.ndarray, np.ndarray, float | None]:
-    """(x_um, y_um, time_s) of the mid-surface in the snapshot of an FE run folder nearest to
-    run time at_s (default: the end of the light's first stage, `lit_stage_end`; without one,
-    the last snapshot)."""
+    """(x_um, y_um, time_s) of the mid-surface in the last snapshot of an FE run folder at or
+    before run time at_s (default: the end of the light's first stage, `lit_stage_end`; without
+    one, or without snapshot times, the last snapshot; time_s None without them)."""
     path = Path(run_dir) / "trajectory.npz"
     try:
         with np.load(path) as data:
@@ -60,16 +60,18 @@ def read_fe_shape(run_dir: str | Path, at_s: float | None = None
         raise FeOverlayError(f"cannot read the FE snapshots from {path}: {exc}") from exc
     if snap.ndim != 3 or snap.shape[0] == 0 or snap.shape[2] != 2:
         raise FeOverlayError(f"{path}: snap_x must have shape (snapshots, nodes, 2)")
+    if times is not None and len(times) != len(snap):
+        times = None  # not one per snapshot: no times to pick by
     at = lit_stage_end(run_dir) if at_s is None else float(at_s)
     i = len(snap) - 1
-    if at is not None and times is not None and len(times) == len(snap):
+    if at is not None and times is not None:
         # the last snapshot at or before the time (a snapshot after it is another state)
         before = np.nonzero(times <= at + 1e-12)[0]
         i = int(before[-1]) if len(before) else 0
     clamp_line = node_X[ids, 1].mean()  # the reference mid-surface height, h0/2
     x, y = snap[i][ids, 0] * 1e6, (snap[i][ids, 1] - clamp_line) * 1e6
     keep = np.isfinite(x) & np.isfinite(y)
-    return x[keep], y[keep], (None if times is None or len(times) != len(snap) else float(times[i]))
+    return x[keep], y[keep], (None if times is None else float(times[i]))
 
 
 def read_fe_final_shape(run_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:

@@ -74,8 +74,7 @@ def _stage_lines(ax, time, stage, names: dict | None = None, label: bool = True)
             # the first in the margin before the start (a preparation stage is often short),
             # every other one just after its line
             ax.text(t0, 0.97, names.get(k, f"stage {k}"), transform=trans, rotation=90,
-                    ha="right" if t0 == time[0] and n == 0 else "left", va="top", fontsize=7,
-                    color="0.35")
+                    ha="right" if n == 0 else "left", va="top", fontsize=7, color="0.35")
 
 
 def plot_extraction(what: str, data: dict, path, summary: dict | None = None) -> Path:

@@ -26,15 +26,16 @@ from lcetaichi.io import output
 from lcetaichi.io.results import (CHECKPOINT_FILE, RUN_DIRS, RUN_FILES, RUN_MARKERS, SUMMARY_FILE,
                                   TRAJECTORY_FILE, with_units)
 from lcetaichi.scene.model import first_lit_stage
-from lcetaichi.sim.snaps import find_snaps
 from lcetaichi.sim import checkpoint
 from lcetaichi.sim.interrupts import Interrupted, catching_signals
 from lcetaichi.sim.recorder import Recorder
+from lcetaichi.sim.snaps import find_snaps
 from lcetaichi.sim.chunks import drive
 from lcetaichi.sim.simulation import Simulation
 from lcetaichi.sim.stages import StageLoop
 
-# Window around a snap's crossing for the energy it releases (radians of the first mode).
+# A snap's duration scale (radians of the first mode): an explicit run's kinetic peak is sought
+# from this before the crossing, and its ringing read over twice this after (sim/snaps.py).
 SNAP_WINDOW_RADIANS = 20.0
 # the first snap's actuation figures that the summary carries at its top level
 SNAP_FIGURES = ("swing_at_fold_um", "largest_swing_um", "transit_ms", "peak_speed_mm_s",
@@ -167,8 +168,7 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
     volume = mesh.length * mesh.thickness
     # 20 radians of the first mode: the snap's duration, in physical seconds of the light
     window = SNAP_WINDOW_RADIANS / sim.omega1 / sim.mech_per_second
-    snaps = find_snaps(arrays, mesh.thickness, t_start, sim.mech_per_second, window, volume,
-                       light_on)
+    snaps = find_snaps(arrays, mesh.thickness, light_on, sim.mech_per_second, window, volume)
     first = snaps[0] if outcome["snapped"] and snaps else {}
     work = solver.summary_fields(t_start)
     if light_on is None:

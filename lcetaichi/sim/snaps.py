@@ -43,18 +43,19 @@ def crossings(time: np.ndarray, deflection: np.ndarray, start: float) -> list[tu
     return found
 
 
-def find_snaps(arrays: dict, thickness: float, start: float, mech_per_second: float,
-               window_s: float, volume: float, light_on: float | None) -> list[dict]:
+def find_snaps(arrays: dict, thickness: float, light_on: float | None, mech_per_second: float,
+               window_s: float, volume: float) -> list[dict]:
     """Each snap of a run (see the module's text), in time order.
 
-    arrays: the trajectory (`Recorder.arrays`); thickness [m]; start [s]: light-on (0 when
-    never lit); window_s [s]: the snap's duration scale on the light's clock (the ringing an
+    arrays: the trajectory (`Recorder.arrays`); thickness [m]; light_on [s] (None: never lit,
+    crossings counted from 0); window_s [s]: the snap's duration scale on the light's clock (the ringing an
     explicit run's `after` is read over is twice it); volume [m^2]: the strip's per unit
     depth, for energy densities."""
     t, d = arrays["time"], arrays["mid_deflection"]
     stored = arrays["energy_elastic"] + arrays["energy_nematic"]
     kinetic = arrays["energy_kinetic"]
     equilibria = np.asarray(arrays.get("stability_time", np.zeros(0)), dtype=float)
+    start = light_on if light_on is not None else 0.0
     found = crossings(t, d, start)
     snaps = []
     for k, (t_cross, i0, i1) in enumerate(found):
@@ -79,10 +80,10 @@ def _one_snap(arrays, stored, kinetic, equilibria, t_cross, i_from, i0, i1, i_ne
     t, d, mid_x = arrays["time"], arrays["mid_deflection"], arrays["mid_x"]
     eq_before = equilibria[equilibria < t_cross]
     eq_after = equilibria[(equilibria > t_cross) & (equilibria <= t[i_next - 1])]
-    lo = max(0, int(np.searchsorted(t, t_cross - window_s)))
     if len(eq_before):  # quasi-static: the last equilibrium, the first one after
         i_before = int(np.searchsorted(t, eq_before[-1]))
     else:
+        lo = max(0, int(np.searchsorted(t, t_cross - window_s)))
         peak = float(kinetic[lo:i_next].max()) if i_next > lo else 0.0
         rest = np.nonzero(kinetic[:i1] <= REST_KINETIC * peak)[0]
         i_before = int(rest[-1]) if len(rest) else 0
@@ -90,7 +91,7 @@ def _one_snap(arrays, stored, kinetic, equilibria, t_cross, i_from, i0, i1, i_ne
         i_after = int(np.searchsorted(t, eq_after[0]))
     else:
         ring = np.nonzero((t >= t_cross) & (t <= t_cross + 2.0 * window_s))[0]
-        ring = ring[ring < i_next] if len(ring) else ring
+        ring = ring[ring < i_next]
         i_after = int(ring[np.argmin(stored[ring])]) if len(ring) else i_next - 1
     release = (stored[i_before] - stored[i_after]) / volume * 1e-3  # J/m^3 -> mJ/cm^3
     leave, arrive = transit_interval(t, d, t_cross, depth=depth, exact=True)

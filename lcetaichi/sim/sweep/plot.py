@@ -49,7 +49,8 @@ def _numeric(values: list) -> tuple[list[float], list[str] | None]:
 
 
 def _analytic_setup(defn: SweepDefinition, x_key: str, y_key: str | None):
-    """The beam model's BeamSetup of the swept stage, and the scene's initial state."""
+    """The beam model's BeamSetup of the swept stage, the scene's initial state and the
+    stage's duration (the FE's lit time)."""
     from lcetaichi.analytic.problem import BeamSetup
 
     mx = STAGE_KEY.match(x_key or "")
@@ -78,7 +79,7 @@ def _analytic_setup(defn: SweepDefinition, x_key: str, y_key: str | None):
                       prestrain=strip["prestrain"], ends=strip["boundary"], mask=stage["mask"],
                       offset_um=offset, shear_modulus_kPa=material["shear_modulus_kPa"],
                       bulk_modulus_MPa=material["bulk_modulus_MPa"])
-    return setup, strip["initial"]
+    return setup, strip["initial"], stage.get("duration")
 
 
 def _outcomes(pts: list[dict], done: dict, xs: list[float], ys: list[float]) -> list[dict]:
@@ -104,7 +105,7 @@ def _overlay_analytic(ax, defn: SweepDefinition, x_key: str, y_key: str | None, 
     from lcetaichi.analytic.phase import phase_diagram
     from lcetaichi.io import output
 
-    setup, initial = _analytic_setup(defn, x_key, y_key)
+    setup, initial, lit = _analytic_setup(defn, x_key, y_key)
     if resolution < 2 or len(set(xs)) < 2 or len(set(ys)) < 2:
         raise SweepError("--analytic needs at least two intensities and two widths "
                          "(and --resolution >= 2)")
@@ -119,7 +120,6 @@ def _overlay_analytic(ax, defn: SweepDefinition, x_key: str, y_key: str | None, 
         ax.contour(I, W, d.snap.astype(float), levels=[0.5], colors="k", linewidths=1.0, zorder=1)
     # the two models' terms on the figure: the beam model's light is steady (its states at
     # each intensity), the FE's lasts the stage
-    lit = defn.base_scene["stages"][int(STAGE_KEY.match(x_key).group(1))].get("duration")
     handle = Patch(facecolor="#f4a582", edgecolor="k",
                    label=f"beam model: snap (steady light, offset {setup.offset_um:g} µm)")
     lit_text = f"{lit:g} s of light" if isinstance(lit, (int, float)) else "light until steady"
