@@ -25,6 +25,7 @@ from lcetaichi.errors import LceError
 # that does not exist (yet) is skipped.
 EXTRA_COMMANDS: list[str] = ["lcetaichi.sim.freestrip", "lcetaichi.analytic.cli", "lcetaichi.io.extract",
                              "lcetaichi.io.render", "lcetaichi.sim.sweep.cli", "lcetaichi.sim.sweep.boundary",
+                             "lcetaichi.sim.drift",
                              "lcetaichi.tools.bench"]
 
 EXIT_ERROR = 2

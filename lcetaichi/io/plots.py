@@ -16,7 +16,7 @@ import numpy as np
 from lcetaichi.io.output import write_bytes, write_json
 from lcetaichi.fe.report import ENERGY_KEYS
 
-__all__ = ["plot_extraction", "plot_free_strip"]
+__all__ = ["plot_extraction", "plot_free_strip", "plot_drift"]
 
 
 def _figure(figsize):
@@ -223,6 +223,42 @@ def plot_free_strip(result: dict, path) -> Path:
                  f"I_s = {par['saturation_intensity_mW_cm2']:g} mW/cm$^2$, "
                  f"d = {par['penetration_depth_um']:g} $\\mu$m, "
                  f"{par['mesh_rows']} rows, {par['incidence']} incidence", fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    write_bytes(path, _png_bytes(fig, dpi=110))
+    return path
+
+
+def plot_drift(record: dict, path) -> Path:
+    """`lcetaichi drift`: the drift's growth rate against time after light-on, and the snap
+    time against the mask offset (runs and the law)."""
+    fig = _figure((11, 4))
+    ax = fig.subplots(1, 2)
+    g = record["growth"]
+    ax[0].plot([r["time_after_light_s"] for r in g], [r["growth_per_s"] for r in g], ".-")
+    ax[0].axhline(0.0, color="0.6", lw=0.8)
+    onset, rate = record["drift_onset_after_light_s"], record["drift_rate_per_s"]
+    if onset is not None:
+        ax[0].axvline(onset, color="C3", ls="--", lw=1, label=f"onset {onset:.3g} s")
+        ax[0].plot([record["peak_growth_after_light_s"]], [rate], "o", color="C3",
+                   label=f"rate {rate:.3g} /s")
+        ax[0].legend(fontsize=8)
+    ax[0].set_xlabel("time after light-on (s)")
+    ax[0].set_ylabel("growth rate of the sideways drift (1/s)")
+    ax[0].set_title("symmetric path (mask centred)")
+    runs = [c for c in record["runs"] if c["snap_after_light_s"] is not None]
+    if runs:
+        ax[1].semilogx([c["offset_um"] for c in runs], [c["snap_after_light_s"] for c in runs],
+                       "o", label="runs")
+        if "law" in record:
+            O = np.geomspace(min(c["offset_um"] for c in runs), max(c["offset_um"] for c in runs), 50)
+            A = record["law"]["A_um"]
+            ax[1].semilogx(O, onset + np.log(A / O) / rate, "-", color="C3",
+                           label=record["law"]["text"].replace("um", "µm"))
+        ax[1].legend(fontsize=8)
+    ax[1].set_xlabel("mask offset (µm)")
+    ax[1].set_ylabel("snap after light-on (s)")
+    ax[1].set_title("snap time against the imperfection")
     fig.tight_layout()
     path = Path(path)
     write_bytes(path, _png_bytes(fig, dpi=110))
