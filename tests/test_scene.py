@@ -274,3 +274,18 @@ def test_every_schema_key_default_is_valid():
         for key in keys:
             assert s.raw[section][key.name] == key.default
     assert math.isfinite(s.dynamics.steady_tolerance)
+
+
+def test_a_scene_with_several_errors_reports_them_all_at_once():
+    bad = {"strip": {"length_um": -5}, "light": {"mask_edge": "soft"},
+           "stages": [{"duration": 1.0}, {"mask": "aperture"}]}
+    with pytest.raises(SceneError) as caught:
+        scene_from_dict(bad, source="bad.toml")
+    text = str(caught.value)
+    assert text.startswith("bad.toml: 3 errors: ") and "\n" not in text
+    for key in ("strip.length_um = -5", 'light.mask_edge = "soft"', "stages.1.width_um is missing"):
+        assert key in text
+    assert len(caught.value.errors) == 3
+    with pytest.raises(SceneError) as one:  # a single error reads as before
+        scene_from_dict({"strip": {"length_um": -5}}, source="bad.toml")
+    assert str(one.value).startswith("bad.toml: strip.length_um = -5")

@@ -144,25 +144,54 @@ def _table(where: Where, value: Any, hint: str) -> dict:
     return value
 
 
-def _read_keys(table: dict, keys: tuple[Key, ...], where: Where) -> tuple[dict, dict]:
-    """Validate one table against its keys: (raw values in file units, SI values by attr)."""
+class _Errors:
+    """Every error of one scene, so that a file with several reports them all at once: each
+    check runs through `attempt`, which keeps a SceneError's message and goes on."""
+
+    def __init__(self, source: str):
+        self.source, self.messages = source, []
+
+    def attempt(self, check, *args) -> bool:
+        try:
+            check(*args)
+            return True
+        except SceneError as e:
+            self.messages.append(str(e))
+            return False
+
+    def raise_any(self) -> None:
+        if len(self.messages) == 1:
+            raise SceneError(self.messages[0])
+        if self.messages:  # one line (SceneError's rule): the file once, then each error
+            lead = f"{self.source}: "
+            parts = [m[len(lead):] if m.startswith(lead) else m for m in self.messages]
+            error = SceneError(f"{self.source}: {len(parts)} errors: " + "; ".join(parts))
+            error.errors = list(self.messages)
+            raise error
+
+
+def _read_keys(table: dict, keys: tuple[Key, ...], where: Where, errors: _Errors) -> tuple[dict, dict, bool]:
+    """Validate one table against its keys: (raw values in file units, SI values by attr,
+    whether every key passed; a key that failed reads None)."""
     by_name = {k.name: k for k in keys}
-    for name in table:
-        if name not in by_name:
-            where.unknown(name, by_name)
+    ok = all([errors.attempt(where.unknown, name, by_name) for name in table if name not in by_name])
     raw, si = {}, {}
-    for key in keys:
+
+    def read(key: Key) -> None:
         value = table.get(key.name)
         if value is None:
             value = key.default
         at = where.child(key.name)
         if value is None:
-            raw[key.name], si[key.attr] = None, None
-            continue
+            return
         if not key.type.accepts(value):
             at.fail(value, f"has the wrong type ({type_name(value)})", key.type.describe())
         raw[key.name], si[key.attr] = key.type.convert(value, at)
-    return raw, si
+
+    for key in keys:
+        raw[key.name], si[key.attr] = None, None
+        ok = errors.attempt(read, key) and ok
+    return raw, si, ok
 
 
 def _check_strip(raw: dict, si: dict, where: Where) -> None:
@@ -206,7 +235,7 @@ def _check_stage(table: dict, raw: dict, si: dict, where: Where) -> None:
             raw["ramp_s"], "is out of range", f"<= {where.key}.duration = {num(raw['duration'])} (seconds)")
 
 
-def _read_stages(value: Any, where: Where) -> tuple[list, list]:
+def _read_stages(value: Any, where: Where, errors: _Errors) -> tuple[list, list]:
     if value is None or value == []:
         value = [{}]  # no stages: one dark stage, run until steady
     if not isinstance(value, list):
@@ -217,11 +246,12 @@ def _read_stages(value: Any, where: Where) -> tuple[list, list]:
     raws, stages = [], []
     for i, table in enumerate(value):
         at = where.child(i)
-        _table(at, table, "a table, written [[stages]]")
-        raw, si = _read_keys(table, STAGE_KEYS, at)
-        _check_stage(table, raw, si, at)
-        raws.append(raw)
-        stages.append(Stage(**si))
+        if not errors.attempt(_table, at, table, "a table, written [[stages]]"):
+            continue
+        raw, si, ok = _read_keys(table, STAGE_KEYS, at, errors)
+        if ok and errors.attempt(_check_stage, table, raw, si, at):
+            raws.append(raw)
+            stages.append(Stage(**si))
     return raws, stages
 
 
@@ -252,30 +282,44 @@ def _unknown_top(ctx: Context, name: str, value: Any) -> NoReturn:
 
 def _build(data: dict, ctx: Context, path: Path | None, default_stem: str | None) -> Scene:
     top = Where(ctx, "")
+    errors = _Errors(ctx.source)
     for name in data:
         if name not in _TOP_LEVEL:
-            _unknown_top(ctx, name, data[name])
+            errors.attempt(_unknown_top, ctx, name, data[name])
     raw: dict[str, Any] = {}
     name = data.get("name")
     if name is None:
         name = _default_name(default_stem)
     else:
         at = top.child("name")
-        if not TOP_KEYS[0].type.accepts(name):
-            at.fail(name, f"has the wrong type ({type_name(name)})", TOP_KEYS[0].type.describe())
-        TOP_KEYS[0].type.convert(name, at)
+
+        def check_name():
+            if not TOP_KEYS[0].type.accepts(name):
+                at.fail(name, f"has the wrong type ({type_name(name)})", TOP_KEYS[0].type.describe())
+            TOP_KEYS[0].type.convert(name, at)
+
+        errors.attempt(check_name)
     raw["name"] = name
     sections = {}
     for section, keys in SCHEMA.items():
         at = top.child(section)
         table = data.get(section)
-        table = {} if table is None else _table(at, table, f"a table, written [{section}]")
-        raw[section], si = _read_keys(table, keys, at)
+        if table is None:
+            table = {}
+        elif not errors.attempt(_table, at, table, f"a table, written [{section}]"):
+            continue
+        raw[section], si, ok = _read_keys(table, keys, at, errors)
         check = _SECTION_CHECKS.get(section)
-        if check is not None:
-            check(raw[section], si, at)
-        sections[section] = _SECTION_TYPES[section](**si)
-    raw["stages"], stages = _read_stages(data.get("stages"), top.child("stages"))
+        if ok and (check is None or errors.attempt(check, raw[section], si, at)):
+            sections[section] = _SECTION_TYPES[section](**si)
+    stages: list = []
+
+    def read_stages():
+        raw["stages"], found = _read_stages(data.get("stages"), top.child("stages"), errors)
+        stages.extend(found)
+
+    errors.attempt(read_stages)
+    errors.raise_any()
     return Scene(name=name, path=path, stages=tuple(stages), raw=raw, **sections)
 
 
