@@ -27,6 +27,8 @@ CASES = {  # name: the scene keys it sets
     # elements twice as long along the strip (mesh.aspect 4, default 2): half the elements
     "node-8um-aspect4": ['light.mask_edge="node"', "light.mask_offset_um=8", "mesh.aspect=4"],
     "node-2um-aspect4": ['light.mask_edge="node"', "light.mask_offset_um=2", "mesh.aspect=4"],
+    # a 30 um penumbra at each edge, resolved from rows 3 (docs/quasistatic.md, the drift)
+    "smooth-2um": ['light.mask_edge="smooth"', "light.mask_offset_um=2", "mesh.aspect=2"],
 }
 # (summary field, column title, the error the `fine` preset must meet: 1 % for times, 3 % else)
 FIGURES = [("snap_time_after_light_s", "snap after light-on [s]", 0.01),

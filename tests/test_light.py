@@ -392,11 +392,13 @@ def test_serial_cpu_pass_equals_the_multi_kernel_pass_and_regrows_its_bins():
     assert np.array_equal(serial, multi)
 
 
-def test_node_mask_edges_in_the_kernel_are_the_numpy_rule():
-    # light.mask_edge = "node": each node lit by the lit fraction of its own spacing; with no
-    # attenuation to speak of the node intensity is the entering light times that fraction
+@pytest.mark.parametrize("edge", ["node", "smooth"])
+def test_mask_edges_in_the_kernel_are_the_numpy_rule(edge):
+    # light.mask_edge = "node": each node lit by the lit fraction of its own spacing; "smooth":
+    # a C1 ramp 30 um wide at each edge; with no attenuation to speak of the node intensity is
+    # the entering light times that fraction
     mesh = build_strip_mesh(240 * UM, H, 2)
-    w = 0.5 * mesh.elem_size[0]
+    w = 0.5 * mesh.elem_size[0] if edge == "node" else -30 * UM
     lm = LightModel(mesh, edge_width=w)
     ill = masks.Illumination(kind="aperture", intensity=1.0, width=100 * UM, center=130 * UM)
     for shift in (0.0, 0.3 * w, 7.5 * UM):

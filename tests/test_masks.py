@@ -112,3 +112,34 @@ def test_node_edges_carry_the_exact_lit_length_wherever_the_edges_fall():
     screen = masks.Illumination(kind="screen", intensity=1.0, width=2.2, center=0.1)
     assert (1.0 - screen.lab_factor(x, 0.0, edge_width=w)).sum() * w == pytest.approx(2.2, rel=1e-12)
     assert np.array_equal(screen.lab_factor(x, 0.0, edge_width=0.0), screen.lab_factor(x, 0.0))
+
+
+def test_smooth_edges_keep_the_lit_length_and_have_no_kinks():
+    # light.mask_edge = "smooth": each edge the indicator convolved with a triangle (a box with
+    # a box), so the light keeps the aperture's integral exactly and rises C1 over edge_width
+    w = 0.6
+    x = np.linspace(-6.0, 6.0, 240001)
+    dx = x[1] - x[0]
+    for width in (3.0, 0.4):  # wider and narrower than the ramp
+        ill = masks.Illumination(kind="aperture", intensity=1.0, width=width, center=0.2)
+        f = ill.lab_factor(x, 0.0, edge_width=-w)
+        assert np.trapezoid(f, x) == pytest.approx(width, rel=1e-9)
+        assert np.all((f >= 0.0) & (f <= 1.0))
+        slope = np.diff(f) / dx
+        assert np.max(np.abs(np.diff(slope))) < 1e-3 * np.max(np.abs(slope))  # no jump in the slope
+    ill = masks.Illumination(kind="aperture", intensity=1.0, width=3.0, center=0.0)
+    left = -1.5
+    at = ill.lab_factor(np.array([left - 0.5 * w, left, left + 0.5 * w, 0.0]), 0.0, edge_width=-w)
+    np.testing.assert_allclose(at, [0.0, 0.5, 1.0, 1.0], atol=1e-15)
+    # a row of nodes: the sum of the light's sensitivity to a common shift, at one edge, is
+    # smooth in the shift; the "node" rule's jumps as a node enters or leaves its window
+    row = np.arange(-40, 1) * 0.25  # the left edge's side
+
+    def gains(edge_width):
+        return np.array([np.sum(ill.lab_factor(row + s + 1e-7, 0.0, edge_width=edge_width)
+                                - ill.lab_factor(row + s - 1e-7, 0.0, edge_width=edge_width)) / 2e-7
+                         for s in np.linspace(0.0, 0.25, 101)])
+
+    smooth, node = gains(-w), gains(0.3)  # the "node" window wider than the spacing
+    assert np.max(np.abs(np.diff(smooth))) < 0.05 * np.max(np.abs(smooth))
+    assert np.max(np.abs(np.diff(node))) > 0.2 * np.max(np.abs(node))  # 1 or 2 nodes in it

@@ -1,6 +1,6 @@
 """The imperfection is the only asymmetry: a symmetric scene (a centred aperture with
 light.mask_offset_um = 0 on the symmetric strip) runs as its own mirror image to round-off,
-with either solver and either mask edge.  Mesh, sub-triangle diagonals, the light's columns and
+with either solver and every mask edge.  Mesh, sub-triangle diagonals, the light's columns and
 rays, the masks and every loop's order are mirror-symmetric, so only round-off (about 1e-16,
 grown by the slow sideways drift over the lit stage) tells the two halves apart; the same
 measure on the default 2 µm offset is many orders larger (the check can fail)."""
@@ -43,7 +43,7 @@ def mirror_asymmetry(out) -> float:
 
 
 @pytest.mark.parametrize("solver,edge", [("quasistatic", "node"), ("quasistatic", "sharp"),
-                                         ("explicit", "node")])
+                                         ("quasistatic", "smooth"), ("explicit", "node")])
 def test_a_symmetric_scene_is_its_own_mirror_image(tmp_path, solver, edge):
     summary = runner.run_scene(_scene(solver, edge, 0.0), tmp_path / "run", quiet=True)
     assert summary["status"] == "completed" and not summary["snapped"]  # held at the saddle side

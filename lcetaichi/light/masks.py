@@ -57,6 +57,13 @@ def window_intervals(kind: str, lo: float, hi: float) -> tuple[tuple[float, floa
     raise ValueError(f"a window is an aperture or a screen, not {kind!r}")
 
 
+def smooth_step(s):
+    """The C1 unit step of the "smooth" edge: 0 for s <= -1, 1 for s >= 1, (1 + s)^2 / 2 and
+    1 - (1 - s)^2 / 2 between (a box convolved with a box: the edge's light rises over 2)."""
+    s = np.clip(np.asarray(s, dtype=float), -1.0, 1.0)
+    return np.where(s < 0.0, 0.5 * (1.0 + s) ** 2, 1.0 - 0.5 * (1.0 - s) ** 2)
+
+
 def in_intervals(x, intervals, edge_width: float = 0.0) -> np.ndarray:
     """1.0 where x lies in the union of the closed intervals, else 0.0 (None = everywhere).
 
@@ -64,10 +71,23 @@ def in_intervals(x, intervals, edge_width: float = 0.0) -> np.ndarray:
     centred on x instead, so a row of nodes spaced edge_width apart carries exactly the lit
     length (sum f_i w = b - a) wherever the edges fall between them, and a node crossing an
     edge is lit gradually: the sharp rule's lit length jumps by a node spacing as an edge
-    passes a node."""
+    passes a node.
+
+    edge_width < 0 (light.mask_edge = "smooth"): each edge a ramp |edge_width| wide (the
+    mask's penumbra), the indicator convolved with a triangle: C1, so a node that enters the
+    ramp starts at zero slope and the sum over the nodes of the light's sensitivity to their
+    positions is a smooth function of where they are (the "node" rule's slope jumps from 0
+    to 1/w as a node enters its window, which makes the sideways drift's growth rate jump
+    with the mesh, docs/quasistatic.md)."""
     x = np.asarray(x, dtype=float)
     if intervals is None:
         return np.ones_like(x)
+    if edge_width < 0.0:
+        h = -0.5 * edge_width
+        f = np.zeros(x.shape)
+        for a, b in intervals:
+            f += smooth_step((x - a) / h) - smooth_step((x - b) / h)
+        return np.minimum(f, 1.0)
     if edge_width > 0.0:
         h = 0.5 * edge_width
         f = np.zeros(x.shape)

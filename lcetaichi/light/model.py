@@ -58,6 +58,19 @@ from lcetaichi.light.rays import ray_hits, segment_below, steady_segment
 from lcetaichi.errors import RunError
 
 FAR = masks.FAR
+
+
+@ti.func
+def smooth_step(s):
+    """masks.smooth_step: 0 below -1, 1 above 1, (1 + s)^2 / 2 and 1 - (1 - s)^2 / 2 between."""
+    f = 0.0
+    if s >= 1.0:
+        f = 1.0
+    elif s >= 0.0:
+        f = 1.0 - 0.5 * (1.0 - s) * (1.0 - s)
+    elif s > -1.0:
+        f = 0.5 * (1.0 + s) * (1.0 + s)
+    return f
 # Interval slots for lab and material masks (a scene's intervals list is shorter than this).
 MAX_INTERVALS = 64
 # What a launch of LightModel.transfer_kernel moves (bits of its mode); io's layout is theirs:
@@ -339,14 +352,17 @@ class LightModel:
     # ---- geometry helpers --------------------------------------------------------------
     @ti.func
     def lit_at(self, xv):
-        """1 where lab x lies in a lit interval, else 0; with an edge width w, the lit fraction
-        of [x - w/2, x + w/2] (the rule of masks.in_intervals)."""
+        """1 where lab x lies in a lit interval, else 0; with an edge width w > 0, the lit fraction
+        of [x - w/2, x + w/2]; w < 0, each edge a C1 ramp |w| wide (the rules of
+        masks.in_intervals)."""
         f = 0.0
         w = self.lab_edge[None]
         for m in range(self.lab_iv_count[None]):
             iv = self.lab_iv[m]
             if w > 0.0:
                 f += ti.max(ti.min(iv[1], xv + 0.5 * w) - ti.max(iv[0], xv - 0.5 * w), 0.0) / w
+            elif w < 0.0:  # "smooth": the C1 step of width -w at each edge
+                f += smooth_step((xv - iv[0]) / (-0.5 * w)) - smooth_step((xv - iv[1]) / (-0.5 * w))
             elif xv >= iv[0] and xv <= iv[1]:
                 f = 1.0
         return ti.min(f, 1.0)

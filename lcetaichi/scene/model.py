@@ -80,7 +80,8 @@ class Light:
     column_width: float | None  # attenuation column width, m; None = engine default
     mask_offset: float  # default lab-mask centre sits this far right of mid-span, m
     pass_interval_rad: float  # light pass (and trajectory sample) every this many rad of mode 1
-    mask_edge: str = "node"  # lab-mask edges at the nodes: "node" (lit fraction) | "sharp" (0 or 1)
+    mask_edge: str = "node"  # lab-mask edges at the nodes: "node" (lit fraction) | "sharp" (0 or 1) | "smooth"
+    edge_width: float = 30e-6  # the "smooth" edge's ramp, m
 
 
 @dataclass(frozen=True)

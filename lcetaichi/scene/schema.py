@@ -95,8 +95,10 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         Key("pass_interval_rad", "pass_interval_rad", Number(ge=0.001, le=10), 0.05),
         # How a node meets a lab-mask edge: "sharp" lights it fully or not at all (the lit
         # length jumps by a node spacing as an edge passes a node); "node" lights the lit
-        # fraction of the node's own spacing along the strip (the lit length exact).
-        Key("mask_edge", "mask_edge", Choice(["node", "sharp"]), "node"),
+        # fraction of the node's own spacing along the strip (the lit length exact); "smooth" gives
+        # each edge a C1 ramp edge_width_um wide (a penumbra: the drift converges with the mesh).
+        Key("mask_edge", "mask_edge", Choice(["node", "sharp", "smooth"]), "node"),
+        Key("edge_width_um", "edge_width", Number(gt=0, le=1e4, **UM), 30.0),
     ),
     "output": (
         Key("snapshots", "snapshots", Number(ge=2, le=10000, integer=True), 40),

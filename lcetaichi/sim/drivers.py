@@ -120,7 +120,9 @@ def light_model(sim) -> LightModel:
     model = getattr(sim, "light_model", None)
     if model is None:
         from lcetaichi.light.model import LightModel  # its kernels: not imported for a dark run
-        edge = 0.5 * sim.mesh.elem_size[0] if sim.scene.light.mask_edge == "node" else 0.0
+        light = sim.scene.light
+        edge = {"node": 0.5 * sim.mesh.elem_size[0], "sharp": 0.0,
+                "smooth": -light.edge_width}[light.mask_edge]  # masks.in_intervals' rules
         model = LightModel(sim.mesh, sim.scene.light.column_width, edge_width=edge)
         sim.light_model = model
     return model
