@@ -10,6 +10,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import imageio.v3 as iio
+import matplotlib.colors
 import numpy as np
 import pytest
 
@@ -258,6 +259,9 @@ def test_fewer_frames_than_asked_is_said_on_stderr(tmp_path):
 def test_frame_labels_time_since_light_on():
     assert render._frame_time_text(0.1, 0.5).startswith("before light")
     assert render._frame_time_text(1.73, 0.5).startswith("t = 1.230 s after light on")
+    # an explicit run's light clock, compressed against the mechanics, says so; a quasi-static's not
+    assert render._frame_time_text(1.73, 0.5, compression=70.7).endswith("light clock ×71")
+    assert "clock" not in render._frame_time_text(1.73, 0.5, compression=1.0)
 
 
 # ---- plots ------------------------------------------------------------------------------------
@@ -276,6 +280,23 @@ def test_energies_plot_in_mJ_per_cm3_with_the_kinetic_energy_on_its_own_axis():
     assert ax_k.get_lines()[0].get_ydata()[-1] == pytest.approx(1e-7 / 3e-8 * 1e-3)
     texts = [x.get_text() for x in ax.texts]
     assert "stage 0: dark" in texts and "stage 1: light" in texts
+    assert ax.get_xlabel() == "time (s)"
+
+
+def test_energies_plot_marks_the_snap_apart_from_the_kinetic_energy_and_names_its_clock():
+    t = np.linspace(0, 1, 50)
+    data = {"time": t, "stage": 0 * t.astype(int), "energy_elastic": 0 * t + 2e-3,
+            "energy_nematic": 0 * t, "energy_kinetic": 1e-7 * t, "energy_dissipated": 0 * t}
+    summary = {"scene": {"strip": {"length_um": 1000.0, "thickness_um": 30.0}},
+               "snap_time_s": 0.6, "snap_time_after_light_s": 0.4, "light_clock_compression": 70.7}
+    fig = plots._figure((7, 4))
+    plots._plot_energies(fig, data, summary, {0: "stage 0: light"}, "x")
+    ax, ax_k = fig.axes
+    snap = next(l for l in ax.get_lines() if l.get_label() == "snap")
+    kinetic = ax_k.get_lines()[0]
+    assert matplotlib.colors.to_rgb(snap.get_color()) != matplotlib.colors.to_rgb(kinetic.get_color())
+    assert "light's clock" in ax.get_xlabel() and "70.7" in ax.get_xlabel()
+    assert "0.4 s after light-on (at 0.6 s)" in ax.get_title()
 
 
 def test_one_dimensional_sweep_plots_outcome_and_snap_time(tmp_path):

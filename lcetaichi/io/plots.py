@@ -18,6 +18,8 @@ from lcetaichi.fe.report import ENERGY_KEYS
 
 __all__ = ["plot_extraction", "plot_free_strip", "plot_drift"]
 
+SNAP_COLOUR = "0.15"  # the snap's marker: not the kinetic energy's red
+
 
 def _figure(figsize):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -95,24 +97,26 @@ def plot_extraction(what: str, data: dict, path, summary: dict | None = None) ->
         ax2.plot(t, data["deflection"] * um, color="tab:blue")
         ax2.axhline(0.0, color="0.3", lw=0.6)
         ax2.set_ylabel("deflection (µm)")
-        ax2.set_xlabel("time (s)")
+        ax2.set_xlabel(_time_label(summary))
         snap = summary.get("snap_time_s")
         for ax in (ax1, ax2):
             _stage_lines(ax, t, data["stage"], names, label=ax is ax2)
             if snap is not None:
-                ax.axvline(snap, color="tab:red", lw=0.8, ls="--")
-        ax1.set_title(f"{name}: mid-span trajectory" + (f", snap at {snap:.4g} s" if snap else ""))
+                ax.axvline(snap, color=SNAP_COLOUR, lw=0.8, ls="--")
+        ax1.set_title(f"{name}: mid-span trajectory" + _snap_text(summary))
     elif what == "surface":
         ax = fig.subplots()
         X, t, cis = data["X"] * um, data["t"], data["cis"]
         if len(t) > 1:
-            mesh = ax.pcolormesh(X, t, cis, cmap=CMAP, vmin=0.0, vmax=1.0, shading="nearest")
+            # gouraud: colours interpolated between snapshots (nearest shading drew the sparse
+            # snapshots after a snap as tall blocks)
+            mesh = ax.pcolormesh(X, t, cis, cmap=CMAP, vmin=0.0, vmax=1.0, shading="gouraud")
         else:
             mesh = ax.imshow(cis, cmap=CMAP, vmin=0.0, vmax=1.0, aspect="auto",
                              extent=(X[0], X[-1], t[0] - 0.5, t[0] + 0.5))
         fig.colorbar(mesh, ax=ax, label="cis fraction")
         ax.set_xlabel("material position X (µm)")
-        ax.set_ylabel("time (s)")
+        ax.set_ylabel(_time_label(summary))
         ax.set_title(f"{name}: lit-face isomerization")
     elif what == "energies":
         _plot_energies(fig, data, summary, names, name)
@@ -134,6 +138,26 @@ def plot_extraction(what: str, data: dict, path, summary: dict | None = None) ->
     write_json(path.with_suffix(".json"), {"what": what, "run": name, "units": _UNITS[what],
                                            **{k: v for k, v in data.items()}})
     return path
+
+
+def _time_label(summary: dict) -> str:
+    """The time axis: run time; an explicit run's is the light's clock, compressed against the
+    mechanics' (summary light_clock_compression), and says so."""
+    factor = (summary or {}).get("light_clock_compression")
+    if factor is not None and factor > 1.0 + 1e-9:
+        return f"time (s, the light's clock: ×{factor:.3g} faster than the mechanics')"
+    return "time (s)"
+
+
+def _snap_text(summary: dict) -> str:
+    """', snap 1.41 s after light-on (at 1.59 s)': the time the summary quotes, and the run time
+    the marker stands at."""
+    snap, after = (summary or {}).get("snap_time_s"), (summary or {}).get("snap_time_after_light_s")
+    if snap is None:
+        return ""
+    if after is None or abs(after - snap) < 1e-12:
+        return f", snap at {snap:.4g} s"
+    return f", snap {after:.4g} s after light-on (at {snap:.4g} s)"
 
 
 def strip_area(summary: dict) -> float | None:
@@ -159,7 +183,7 @@ def _plot_energies(fig, data: dict, summary: dict, names: dict, name: str) -> No
     lines = [ax.plot(t, np.asarray(data[k]) * scale, color=colors.get(k),
                      label=k.removeprefix("energy_"))[0]
              for k in ENERGY_KEYS if k != "energy_kinetic"]
-    ax.set_xlabel("time (s)")
+    ax.set_xlabel(_time_label(summary))
     ax.set_ylabel(f"energy density ({unit})")
     if "energy_kinetic" in data:
         ax_k = ax.twinx()
@@ -170,9 +194,9 @@ def _plot_energies(fig, data: dict, summary: dict, names: dict, name: str) -> No
     _stage_lines(ax, t, data["stage"], names)
     snap = (summary or {}).get("snap_time_s")
     if snap is not None:
-        ax.axvline(snap, color="tab:red", lw=0.8, ls="--")
+        lines.append(ax.axvline(snap, color=SNAP_COLOUR, lw=0.8, ls="--", label="snap"))
     ax.legend(handles=lines, fontsize=8, loc="best")
-    ax.set_title(f"{name}: energies" + (f", snap at {snap:.4g} s" if snap else ""))
+    ax.set_title(f"{name}: energies" + _snap_text(summary))
 
 
 _UNITS = {

@@ -369,10 +369,13 @@ def write_gif(path, images, fps: float = 10.0, loop: int = 0) -> Path:
 # --------------------------------------------------------------------------------------------
 # Whole runs
 
-def _frame_time_text(t: float, light_on: float | None, slow_motion: float | None = None) -> str:
+def _frame_time_text(t: float, light_on: float | None, slow_motion: float | None = None,
+                     compression: float | None = None) -> str:
     """'t = 0.467 s after light on' (run time below), or 'before light' for the dark start.
     slow_motion: a frame of a snap, shown that many times slower than it happened: the times
-    to 0.01 ms (a snap lasts a fraction of a millisecond) and the factor below them."""
+    to 0.01 ms (a snap lasts a fraction of a millisecond) and the factor below them.
+    compression: the run's light_clock_compression; above 1 (an explicit run) the times are
+    the light's clock, which ran that many times faster than the mechanics: said below."""
     digits = 3 if slow_motion is None else 5
     if light_on is None:
         text = f"t = {t:.{digits}f} s"
@@ -382,6 +385,8 @@ def _frame_time_text(t: float, light_on: float | None, slow_motion: float | None
         text = f"t = {t - light_on:.{digits}f} s after light on\nrun time {t:.{digits}f} s"
     if slow_motion is not None:
         text += f"\nslow motion ×{_two_figures(slow_motion)}"
+    if compression is not None and compression > 1.0 + 1e-9:
+        text += f"\nlight clock ×{_two_figures(compression)}"
     return text
 
 
@@ -417,6 +422,7 @@ class _RunFrames:
         self.clamped = self.light is not None and self.light.held is not None
         self.starts = stage_start_times(a["time"], a["stage"])
         self.light_on = self.summary.get("light_on_s")
+        self.compression = self.summary.get("light_clock_compression")
         snap = self.summary.get("snap_time_s") if self.summary.get("snapped") else None
         self.transit = transit_interval(a["time"], a["mid_deflection"], snap)
 
@@ -440,7 +446,8 @@ class _RunFrames:
         kwargs.setdefault("panel", True)
         slow = kwargs.pop("slow_motion", None)  # the movie's, for its frames of the snap
         moving = bool(in_transit([t], self.transit)[0])
-        kwargs.setdefault("time_text", _frame_time_text(t, self.light_on, slow if moving else None))
+        kwargs.setdefault("time_text", _frame_time_text(t, self.light_on, slow if moving else None,
+                                                        self.compression))
         kwargs.setdefault("snap", moving)
         return render_frame(a["node_X"], a["elem_nodes"], x, a["snap_cis"][i], t, lit=lit,
                             screens=screens, clamps=clamps, title=title, view=self.view,
@@ -599,7 +606,8 @@ class LiveRenderer:
         return render_frame(node_X, elem_nodes, x, tr.snap_cis[-1], t, lit=bands.lit,
                             screens=bands.screens, clamps=clamps, title=title, view=self.view,
                             size=frame_size(self.view, panel=True), material=bands.material,
-                            time_text=_frame_time_text(t, light_on), panel=True)
+                            time_text=_frame_time_text(t, light_on, compression=1.0 / sim.mech_per_second),
+                            panel=True)
 
 
 # --------------------------------------------------------------------------------------------
