@@ -170,3 +170,23 @@ def test_taut_strip_has_no_buckled_state():
     pb = BeamProblem(0.3, "clamped", lit, lit, LabMask("uniform"))
     assert solve_state(pb, "up") is None
     assert replace(pb, prestrain=0.5).prestrain == 0.5
+
+
+@pytest.mark.parametrize("mask", ["aperture", "screen"])
+def test_a_warm_started_state_is_the_cold_one(mask):
+    # a sweep starts each state from the last one's breaks and Jacobian (and continues the
+    # state between Newton steps instead of solving the whole family): the same state, to the
+    # edge tolerance, as a cold solve
+    before = {b: solve_state(_lit_problem(mask, intensity=30.0), b) for b in ("up", "down")}
+    for intensity in (45.0, 75.0):
+        pb = _lit_problem(mask, intensity=intensity)
+        for branch in ("up", "down"):
+            cold, warm = solve_state(pb, branch), solve_state(pb, branch, start=before[branch])
+            assert (cold is None) == (warm is None)
+            if cold is None:
+                continue
+            assert warm.energy == pytest.approx(cold.energy, rel=1e-9)
+            assert warm.force == pytest.approx(cold.force, rel=1e-9)
+            assert warm.mid_deflection == pytest.approx(cold.mid_deflection, rel=1e-8)
+            np.testing.assert_allclose(warm.breaks, cold.breaks, atol=1e-10)
+            before[branch] = warm

@@ -75,16 +75,17 @@ def large_angle_from(problem: BeamProblem, small: SmallAngleState, n_elements: i
     return big if big.branch == small.branch else None
 
 
-def lowest_states(problem: BeamProblem, n_elements: int = DEFAULT_ELEMENTS
+def lowest_states(problem: BeamProblem, n_elements: int = DEFAULT_ELEMENTS, near: dict | None = None
                   ) -> dict[str, tuple[SmallAngleState | None, DiscreteState | None]]:
     """For "up" and "down": the lowest-energy small-angle state and the discrete equilibrium.
 
     The discrete state is Newton from the small-angle shape; when that fails or lands on the
-    other branch, the switched-on state is used instead.
+    other branch, the switched-on state is used instead.  ``near``: the result at a nearby
+    problem (the previous point of a sweep): its small-angle states warm-start these.
     """
     out = {}
     for branch in ("up", "down"):
-        small = solve_state(problem, branch)
+        small = solve_state(problem, branch, start=(near or {}).get(branch, (None,))[0])
         big = large_angle_from(problem, small, n_elements) if small is not None else None
         if big is None:
             big = switched_on_state(problem, branch, n_elements)

@@ -81,11 +81,12 @@ def energies_report(setup: BeamSetup, intensities: np.ndarray | None = None,
         "intensity_mW_cm2", "width_um", "energy_up_small", "energy_down_small", "energy_up",
         "energy_down", "eigenvalue_up", "eigenvalue_down", "deflection_up_um", "deflection_down_um")}
     t0 = time.perf_counter()
+    states = None
     with blas_threads(1):
         for v in values:
             s = replace(setup, **({"intensity_mW_cm2": float(v)} if sweep == "intensity"
                                   else {"width_um": float(v)}))
-            states = lowest_states(problem_at(s, table), n_elements)
+            states = lowest_states(problem_at(s, table), n_elements, near=states)  # warm: the last
             cols["intensity_mW_cm2"].append(s.intensity_mW_cm2)
             cols["width_um"].append(s.width_um)
             for br in ("up", "down"):

@@ -109,6 +109,10 @@ class SmallAngleState:
     omega: np.ndarray
     energy: float = 0.0
     mid_deflection: float = 0.0  # y at lab x = (1 - eps)/2, units of L0
+    # where solve_state left the regions' light edges (alpha) and its Jacobian there: a warm
+    # start for the next state of a sweep
+    breaks: np.ndarray | None = None
+    jacobian: np.ndarray | None = None
 
     @property
     def branch(self) -> str:
@@ -169,6 +173,12 @@ def _integrals(a, c, w, t):
     return ip, ip2
 
 
+def _sqrt(x: np.ndarray) -> np.ndarray:
+    """np.emath.sqrt (complex where x < 0) without its per-call checks (the root searches call
+    this thousands of times on one-element arrays)."""
+    return np.sqrt(x) if np.all(x >= 0.0) else np.sqrt(x.astype(complex))
+
+
 def _transfer(P: np.ndarray, reg: Regions, ends: str):
     """Affine propagation for an array of forces ``P`` (shape (nP,)).
 
@@ -193,7 +203,7 @@ def _transfer(P: np.ndarray, reg: Regions, ends: str):
     for l, b, k, width in zip(reg.length_ratio, reg.stiffness, reg.kappa, reg.widths):
         # tension (P < 0): omega imaginary, the sines become sinh/cosh; every quantity the
         # callers use is an even analytic function of omega, hence real
-        w = np.emath.sqrt(P * l / b)[:, None]
+        w = _sqrt(P * l / b)[:, None]
         a = psi
         c = (m / b + k * forcing) / w
         s, co = np.sin(w * width), np.cos(w * width)
@@ -338,57 +348,123 @@ def solve_family(reg: Regions, prestrain: float, ends: str = "clamped", modes: f
     return states
 
 
+def _track(reg: Regions, prestrain: float, ends: str, near: SmallAngleState) -> SmallAngleState | None:
+    """The equilibrium that continues `near` (a root of g(P), solved at nearby regions) to
+    `reg`: the nearest sign change of g around near's P with no pole of the transfer between,
+    refined by brentq.  None where there is none close (a pole-borne state, or a root gone):
+    the caller solves the whole family then.  A fraction of `solve_family`'s cost: the
+    Newton and Jacobian steps of `solve_state` move the regions by little."""
+    eps_eff = reg.contour - (1.0 - prestrain)
+    P0 = near.force
+    if eps_eff <= 0.0 or not P0 > 0.0:
+        return None
+    steps = abs(P0) * 1e-7 * 4.0 ** np.arange(10)  # up to 2.6 % of P
+    P = np.concatenate([P0 - steps[::-1], [P0], P0 + steps])
+    g = _g_of_P(P, reg, ends, eps_eff)
+    det = _det_of_P(P, reg, ends)
+    mid = len(steps)
+    if abs(det[mid]) < 1e-6 * np.max(np.abs(det)):
+        return None  # near sits on a pole of the transfer (a pole-borne pair): not a g root
+    for k in range(len(steps)):  # brackets outwards from P0, the nearer side first
+        for lo, hi in sorted([(mid - k - 1, mid - k), (mid + k, mid + k + 1)],
+                             key=lambda b: min(abs(g[b[0]]), abs(g[b[1]]))):
+            if np.sign(g[lo]) != np.sign(g[hi]) and np.sign(det[lo]) == np.sign(det[hi]):
+                pr = brentq(lambda p: _g_of_P(np.array([p]), reg, ends, eps_eff)[0], P[lo], P[hi],
+                            xtol=1e-15, rtol=1e-15)
+                D, f, *_ = _transfer(np.array([pr]), reg, ends)
+                state = _make_state(pr, np.real(np.linalg.solve(D[0], f[0])), reg, ends, prestrain)
+                return state if state.branch == near.branch else None
+    return None
+
+
+def _continued(problem: BeamProblem, breaks, near: SmallAngleState | None, branch: str):
+    """The branch's state at these breaks: `near` continued, else (or near None) the family's
+    lowest."""
+    reg = regions_for(problem, list(breaks))
+    tracked = _track(reg, problem.prestrain, problem.ends, near) if near is not None else None
+    return tracked or _lowest(solve_family(reg, problem.prestrain, problem.ends), branch)
+
+
 def _lowest(states: list[SmallAngleState], branch: str) -> SmallAngleState | None:
     chosen = [s for s in states if s.branch == branch]
     return min(chosen, key=lambda s: s.energy) if chosen else None
 
 
-def solve_state(problem: BeamProblem, branch: str, tol: float = 1e-11, max_iter: int = 200
-                ) -> SmallAngleState | None:
+def solve_state(problem: BeamProblem, branch: str, tol: float = 1e-11, max_iter: int = 200,
+                start: SmallAngleState | None = None) -> SmallAngleState | None:
     """Lowest-energy small-angle state of ``branch`` ("up"/"down"), lab-frame self-consistent.
 
     The alpha positions of the light edges are iterated until ``x(alpha_edge) = x_edge`` on the
-    state's own shape.  Returns None when no such state exists.
+    state's own shape: Newton with a finite-difference Jacobian, then Broyden updates of it (a
+    family solve an iteration instead of one per edge more), the Jacobian refreshed when a step
+    does not halve the residual.  ``start``: a state of the same problem type solved nearby
+    (the previous intensity of a sweep): its breaks and Jacobian start the iteration, and a
+    cold start is the fallback.  Returns None when no such state exists.
     """
-    span = problem.span
-    lab_edges = problem.mask.edges(span)
-    reg = dark_regions(problem)
+    lab_edges = problem.mask.edges(problem.span)
+    warm = (start is not None and bool(lab_edges) and start.breaks is not None
+            and len(start.breaks) == len(lab_edges))
+    reg = regions_for(problem, list(start.breaks)) if warm else dark_regions(problem)
     state = _lowest(solve_family(reg, problem.prestrain, problem.ends), branch)
     if state is None:
-        return None
+        return solve_state(problem, branch, tol, max_iter) if warm else None
     if not lab_edges:
         return _refined(state)
+
+    def residual(st, b):
+        return np.array([st.alpha_at_x(e) for e in lab_edges]) - b
+
     breaks = np.array(reg.edges[1:-1])
+    F = residual(state, breaks)
+    jac = np.array(start.jacobian) if warm and start.jacobian is not None else None
+    tracking = True
     for _ in range(max_iter):
-        target = np.array([state.alpha_at_x(e) for e in lab_edges])
-        change = np.max(np.abs(target - breaks))
-        if change < tol:
+        if np.max(np.abs(F)) < tol:
+            lowest = _lowest(solve_family(regions_for(problem, list(breaks)), problem.prestrain,
+                                          problem.ends), branch)
+            if (tracking and lowest is not None
+                    and lowest.energy < state.energy - 1e-12 * abs(state.energy)):
+                # a lower state took over: from it on, the whole family at every step
+                state, F, jac, tracking = lowest, residual(lowest, breaks), None, False
+                continue
+            state.breaks, state.jacobian = breaks, jac
             return _refined(state)
-        # Newton on F(breaks) = alpha_edge(breaks) - breaks with a finite-difference Jacobian
-        jac = np.empty((breaks.size, breaks.size))
-        h = 1e-7
-        for k in range(breaks.size):
-            probe = breaks.copy()
-            probe[k] += h
-            other = _lowest(solve_family(regions_for(problem, list(probe)), problem.prestrain,
-                                         problem.ends), branch)
-            if other is None:
+        if jac is None:
+            jac = _edge_jacobian(problem, branch, lab_edges, breaks, F, state if tracking else None)
+            if jac is None:
                 return None
-            jac[:, k] = (np.array([other.alpha_at_x(e) for e in lab_edges]) - probe
-                         - (target - breaks)) / h
         try:
-            step = np.linalg.solve(jac, -(target - breaks))
+            step = np.linalg.solve(jac, -F)
         except np.linalg.LinAlgError:
-            step = target - breaks
+            step = F
         if not np.all(np.isfinite(step)) or np.max(np.abs(step)) > 0.2:
-            step = target - breaks
-        breaks = np.clip(breaks + step, 1e-6, 1 - 1e-6)
-        reg = regions_for(problem, list(breaks))
-        new = _lowest(solve_family(reg, problem.prestrain, problem.ends), branch)
+            step = F
+        new_breaks = np.clip(breaks + step, 1e-6, 1 - 1e-6)
+        new = _continued(problem, new_breaks, state if tracking else None, branch)
         if new is None:
-            return None
-        state = new
+            return solve_state(problem, branch, tol, max_iter) if warm else None
+        new_F = residual(new, new_breaks)
+        ds, dF = new_breaks - breaks, new_F - F
+        if np.max(np.abs(new_F)) > 0.5 * np.max(np.abs(F)):
+            jac = None  # a poor step: a fresh Jacobian next
+        elif ds @ ds > 0.0:
+            jac = jac + np.outer(dF - jac @ ds, ds) / (ds @ ds)  # Broyden's good update
+        breaks, state, F = new_breaks, new, new_F
     return None
+
+
+def _edge_jacobian(problem, branch, lab_edges, breaks, F, state, h: float = 1e-7):
+    """d(alpha_edge - breaks)/d(breaks) by forward differences (the state continued to each
+    probe)."""
+    jac = np.empty((breaks.size, breaks.size))
+    for k in range(breaks.size):
+        probe = breaks.copy()
+        probe[k] += h
+        other = _continued(problem, probe, state, branch)
+        if other is None:
+            return None
+        jac[:, k] = (np.array([other.alpha_at_x(e) for e in lab_edges]) - probe - F) / h
+    return jac
 
 
 def _refined(state: SmallAngleState) -> SmallAngleState:
