@@ -77,7 +77,8 @@ def _interrupted_line(args: argparse.Namespace, scene, out_dir: Path, stop: Keyb
 
 def _note_added_stages(path, overrides) -> None:
     """Say so when --set appends stages (stages.K with K the file's count of [[stages]]): a
-    user who counts stages from 1, as the progress line does, may not have meant to."""
+    user who counts stages from 1 may not have meant to (keys, the progress line and the plots
+    all count from 0)."""
     import re
     import tomllib
 

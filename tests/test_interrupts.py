@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 TRIES = int(os.environ.get("LCETAICHI_INTERRUPT_TRIES", "1"))
-STEPPING = re.compile(r"stage 2/3 .*, [0-9]+ %")  # the lit stage's progress, from 0 %
+STEPPING = re.compile(r"stage 1 of 0-2 .*, [0-9]+ %")  # the lit stage's progress, from 0 %
 STOP_LIMIT_S = 1.0
 
 # The headline strip at one row: a dark relaxation, 1.1 s of light (it folds and snaps at

@@ -133,7 +133,7 @@ def test_periodic_checkpoints_follow_the_steps_of_either_solver(tmp_path):
 def test_no_equilibrium_stops_with_the_cause_and_no_nan(tmp_path):
     never = QuasiStaticOptions(newton_tol=1e-30, settle_iterations=6)  # Newton can never converge
     out = tmp_path / "bad"
-    with pytest.raises(RunError, match="no equilibrium at the start of stage 1"):
+    with pytest.raises(RunError, match="no equilibrium at the start of stage 0"):
         runner.run_scene(lit_scene(), out, quiet=True, solver_options=never)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and "Newton" in summary["message"]

@@ -65,10 +65,10 @@ def test_progress_refusal_force_and_provenance(tmp_path):
     code, err = finish(lcetaichi(*args))  # stderr is a pipe: plain progress lines
     assert code == 0, err
     assert "term-snap: compiling kernels" in err
-    assert re.search(r"^stage 1/2 dark relax: t = 0 s of 0\.02 s, 0 %$", err, re.M), err
-    assert re.search(r"^stage 2/2 prescribed cis 1 \(bottom\) to 0 \(top\): t = .* of .*, 100 %",
+    assert re.search(r"^stage 0 of 0-1 dark relax: t = 0 s of 0\.02 s, 0 %$", err, re.M), err
+    assert re.search(r"^stage 1 of 0-1 prescribed cis 1 \(bottom\) to 0 \(top\): t = .* of .*, 100 %",
                      err, re.M), err
-    assert len(re.findall(r"^stage \d/2 .*%", err, re.M)) >= 6  # every tenth at least
+    assert len(re.findall(r"^stage \d of 0-1 .*%", err, re.M)) >= 6  # every tenth at least
     snap = re.search(r"^term-snap: snapped down → up at t = (\S+) s \((\S+) s after light on\)$", err, re.M)
     assert snap, err
     # the work done: explicit time steps, or (quasi-static, the draft preset) its steps, Newton
@@ -172,13 +172,13 @@ def test_plain_lines_every_tenth_or_every_few_seconds_and_the_snap_line():
     for i in range(1, 101):  # 100 chunks of 1 % each, 0.01 s of wall apart: one line a tenth
         chunk(0.01 * i, -300e-6, 0, 0.01 * i)
     lines = file.getvalue().splitlines()
-    assert lines[0] == "stage 1/2 dark relax: t = 0 s of 1 s, 0 %"
-    assert len(lines) == 11 and lines[5].startswith("stage 1/2 dark relax: t = 0.5 s of 1 s, 50 %, ETA 00:0")
+    assert lines[0] == "stage 0 of 0-1 dark relax: t = 0 s of 1 s, 0 %"
+    assert len(lines) == 11 and lines[5].startswith("stage 0 of 0-1 dark relax: t = 0.5 s of 1 s, 50 %, ETA 00:0")
     progress.stage_start(sim, 1, 1.0, 3.0)
     chunk(1.001, -300e-6, 1, 2.0)
     chunk(1.002, -300e-6, 1, 2.0 + 6.0)  # 0.05 % more, but 6 s later: a line
     assert file.getvalue().splitlines()[-1].startswith(
-        "stage 2/2 aperture 300 µm at 45 mW/cm²: t = 1.002 s of 3 s, 0 %, ETA ")
+        "stage 1 of 0-1 aperture 300 µm at 45 mW/cm²: t = 1.002 s of 3 s, 0 %, ETA ")
     chunk(1.5, -1e-7, 1, 9.0)  # flat: no snap yet
     chunk(1.7, 200e-6, 1, 10.0)  # crossed at 1.5 + 0.2 * 1e-7 / (1e-7 + 2e-4)
     snap = [line for line in file.getvalue().splitlines() if "snapped" in line]
@@ -214,9 +214,9 @@ def test_terminal_bars_and_a_closed_stderr():
     progress.chunk(sim, rec)
     progress.stage_start(sim, 1, 0.5, 1.5)
     text = file.getvalue()
-    assert "\r" in text and "stage 1/2 dark relax: t = 0.5 s, until steady (at most 4 s)" in text
-    assert "stage 1/2 dark relax: steady at t = 0.5 s" in text and "100%" in text
-    assert "stage 2/2 prescribed cis 0.2: t = 0.5 s of 1.5 s" in text
+    assert "\r" in text and "stage 0 of 0-1 dark relax: t = 0.5 s, until steady (at most 4 s)" in text
+    assert "stage 0 of 0-1 dark relax: steady at t = 0.5 s" in text and "100%" in text
+    assert "stage 1 of 0-1 prescribed cis 0.2: t = 0.5 s of 1.5 s" in text
     file.close()  # a display that cannot be written does not stop the run (tqdm's or ours)
     sim.time, clock.t = 1.0, 2.0
     progress.chunk(sim, rec)

@@ -63,6 +63,11 @@ def stage_label(stages, k: int) -> str:
     return f"{name} {width} at {power}"
 
 
+def _stage_of(k: int, n: int) -> str:
+    """'stage 1 of 0-2': numbered as the scene's keys are (stages.1, --set stages.1.KEY), from 0."""
+    return f"stage {k} of 0-{n - 1}" if n > 1 else f"stage {k}"
+
+
 class Progress:
     """The terminal face of one run (see the module docstring).  `file`: where to write
     (default stderr); `tty`: bars (True) or plain lines (False), default: whether `file` is a
@@ -115,7 +120,7 @@ class Progress:
             # an "until steady" stage is done: it met its steady test, or its cap
             prev = self.stage[0]
             end = "steady" if self._fraction(sim.time) < 0.999 else "not steady at its cap"
-            done = (f"stage {prev + 1}/{len(self.scene.stages)} "
+            done = (f"{_stage_of(prev, len(self.scene.stages))} "
                     f"{stage_label(self.scene.stages, prev)}: {end} at t = {_t(sim.time)}")
             if self.bar is not None:
                 self.bar.set_description_str(done, refresh=False)
@@ -139,7 +144,7 @@ class Progress:
     def _head(self, t: float) -> str:
         k, _, end = self.stage
         stages = self.scene.stages
-        head = f"stage {k + 1}/{len(stages)} {stage_label(stages, k)}: t = {_t(t)}"
+        head = f"{_stage_of(k, len(stages))} {stage_label(stages, k)}: t = {_t(t)}"
         if stages[k].duration is None:
             return f"{head}, until steady (at most {_t(end)})"
         return f"{head} of {_t(end)}"

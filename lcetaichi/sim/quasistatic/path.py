@@ -109,11 +109,11 @@ def settle(sim, eq: Equilibrium, path: PathState, recorder, k: int, first: bool,
     if not result.converged:  # no equilibrium in that basin (a strip with one state): anywhere
         result, _ = eq.solve(x0, cis, max_iter=options.settle_iterations)
     if not result.converged:
-        raise RunError(f"quasi-static: no equilibrium at the start of stage {k + 1} "
+        raise RunError(f"quasi-static: no equilibrium at the start of stage {k} "
                        f"(t = {sim.time:.6g} s): {result.reason}")
     accept(path, eq, result, cis, sim.time, first_of_stage=True)
     if path.factor.negative:
-        raise RunError(f"quasi-static: the equilibrium at the start of stage {k + 1} is unstable "
+        raise RunError(f"quasi-static: the equilibrium at the start of stage {k} is unstable "
                        f"({path.factor.negative} negative eigenvalues)")
     if first:
         recorder.sample(k, eng.chunk_report())
