@@ -372,10 +372,8 @@ def write_gif(path, images, fps: float = 10.0, loop: int = 0) -> Path:
 def _frame_time_text(t: float, light_on: float | None, slow_motion: float | None = None,
                      compression: float | None = None) -> str:
     """'t = 0.467 s after light on' (run time below), or 'before light' for the dark start.
-    slow_motion: a frame of a snap, shown that many times slower than it happened: the times
-    to 0.01 ms (a snap lasts a fraction of a millisecond) and the factor below them.
-    compression: the run's light_clock_compression; above 1 (an explicit run) the times are
-    the light's clock, which ran that many times faster than the mechanics: said below."""
+    slow_motion: a frame of a snap, shown that many times slower than it happened: times to
+    0.01 ms and the factor below them.  compression: light_clock_compression, said when > 1."""
     digits = 3 if slow_motion is None else 5
     if light_on is None:
         text = f"t = {t:.{digits}f} s"
@@ -606,7 +604,8 @@ class LiveRenderer:
         return render_frame(node_X, elem_nodes, x, tr.snap_cis[-1], t, lit=bands.lit,
                             screens=bands.screens, clamps=clamps, title=title, view=self.view,
                             size=frame_size(self.view, panel=True), material=bands.material,
-                            time_text=_frame_time_text(t, light_on, compression=1.0 / sim.mech_per_second),
+                            time_text=_frame_time_text(
+                                t, light_on, compression=1.0 / getattr(sim, "mech_per_second", 1.0)),
                             panel=True)
 
 
@@ -629,11 +628,9 @@ def _cmd_render(args) -> int:
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("render", help="draw the frames and GIF of a run folder",
-                              description="Draw frames/frame_NNNN.png, run.gif and latest.png "
-                                          "of a run folder (offscreen). Frames are spread "
-                                          "evenly in time, with at least "
-                                          f"{MIN_TRANSIT_FRAMES} in a snap's jump.")
+    p = subparsers.add_parser("render", help="draw the frames and GIF of a run folder", description=(
+        "Draw frames/frame_NNNN.png, run.gif and latest.png of a run folder (offscreen). Frames "
+        f"are spread evenly in time, with at least {MIN_TRANSIT_FRAMES} in a snap's jump."))
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run output folder")
     p.add_argument("--frames", default=None, metavar="N",
                    help="number of frames (default: the scene's output.frames; "
@@ -643,8 +640,7 @@ def register(subparsers) -> None:
     p.add_argument("--to", dest="t_to", default=None, metavar="T",
                    help="last time to draw, in the run's time (s; default the end)")
     p.add_argument("--dpi", default=None, metavar="N",
-                   help="pixels per inch (default 100; at a given --size a higher dpi draws "
-                        "larger text)")
+                   help="pixels per inch (default 100; at a given --size, larger text)")
     p.add_argument("--size", default=None, metavar="WxH",
                    help="frame size in pixels (default 800 wide, the height fitting the strip)")
     p.add_argument("--fps", type=float, default=10.0, help="GIF frame rate (default 10)")
