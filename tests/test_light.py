@@ -436,3 +436,29 @@ def test_the_host_transfers_land_in_the_fields():
     assert np.array_equal(lm.read()[0], np.full(mesh.node_count, 7.0))
     lm.clear_intensity()
     assert not np.any(lm.node_intensity.to_numpy())
+
+
+@pytest.mark.parametrize("theta_deg", [30.0, -60.0])
+def test_a_tilted_beam_on_a_flat_strip_is_normal_incidence_with_depth_d_cos(theta_deg):
+    # light.angle_deg: the pass runs in the beam's frame (x' = x cos - y sin, y' = x sin + y cos);
+    # through a flat strip every ray crosses the thickness over h / cos(theta), so the steady
+    # state is Corbett-Warner's with the depth d cos(theta): ln u + u = ln u0 + u0 - z / (d cos)
+    lm = model(length=300 * UM, rows=4)
+    theta = math.radians(theta_deg)
+    d, sat, u0 = 10.0 * UM, 160.0, 5.0
+    X = lm.mesh.node_X
+    lm.x_work.from_numpy(X)
+    lm.node_cis_work.fill(0.0)
+    lm.to_beam_frame(lm.x_work, lm.node_cis_work, theta)
+    x = lm.x_work.to_numpy()
+    np.testing.assert_allclose(x, masks.beam_frame(X, theta), rtol=0, atol=1e-18)
+    np.testing.assert_allclose(np.hypot(*(x[1:] - x[:-1]).T), np.hypot(*(X[1:] - X[:-1]).T), rtol=1e-12)
+    I = picard_steady(lm, x, u0 * sat, sat, d)
+    exact = corbett_warner(X[:, 1], u0, d * math.cos(theta))
+    away = np.abs(X[:, 0] - 0.5 * lm.mesh.length) < 0.5 * lm.mesh.length - 2 * H * abs(math.tan(theta)) - 20 * UM
+    err = np.max(np.abs(I[away] / sat - exact[away]) / exact[away])
+    normal = picard_steady(lm, X, u0 * sat, sat, d * math.cos(theta))  # the same depth, untilted
+    err_normal = np.max(np.abs(normal[away] / sat - exact[away]) / exact[away])
+    assert err < 1e-2 and err < 3 * err_normal + 1e-4, (err, err_normal)
+    # and far from the cosine-free answer
+    assert np.max(np.abs(I[away] / sat - corbett_warner(X[away, 1], u0, d))) > 10 * err * exact[away].min()

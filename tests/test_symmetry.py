@@ -53,3 +53,39 @@ def test_a_symmetric_scene_is_its_own_mirror_image(tmp_path, solver, edge):
 def test_the_offset_is_what_breaks_the_mirror(tmp_path):
     runner.run_scene(_scene("quasistatic", "node", 2.0), tmp_path / "run", quiet=True)
     assert mirror_asymmetry(tmp_path / "run") > 1e4 * ROUND_OFF
+
+
+def _tilted(angle_deg: float, offset_um: float):
+    return scene_from_dict({
+        "name": "tilted", "mesh": {"rows": 1}, "dynamics": {"solver": "quasistatic"},
+        "light": {"mask_offset_um": offset_um, "angle_deg": angle_deg},
+        "output": {"render": False, "snapshots": 12},
+        "stages": [{"duration": "steady"},
+                   {"mask": "aperture", "width_um": 300.0, "intensity_mW_cm2": 45.0,
+                    "duration": 0.7}]})
+
+
+def test_a_tilted_beam_and_its_mirror_image_give_mirror_image_runs(tmp_path):
+    # light.angle_deg: a beam at +theta through a mask offset by +delta is the mirror image of
+    # one at -theta through -delta (the beam's frame, the masks across it, every loop's order)
+    runs = {}
+    for sign in (1, -1):
+        out = tmp_path / f"run{sign}"
+        runner.run_scene(_tilted(20.0 * sign, 2.0 * sign), out, quiet=True)
+        with np.load(out / "trajectory.npz") as tr:
+            runs[sign] = (tr["node_X"], tr["snap_x"], tr["snap_time"])
+    X, a, ta = runs[1]
+    _, b, tb = runs[-1]
+    np.testing.assert_allclose(ta, tb, rtol=1e-9)  # the same steps, to round-off
+    span = X[:, 0].min() + X[:, 0].max()
+    index = {(round(p * 1e12), round(q * 1e12)): i for i, (p, q) in enumerate(X)}
+    partner = np.array([index[(round((span - p) * 1e12), round(q * 1e12))] for p, q in X])
+    mid = 0.5 * (a[:, :, 0].min(axis=1) + a[:, :, 0].max(axis=1))
+    dx = a[:, :, 0] + b[:, partner, 0] - 2.0 * mid[:, None]
+    dy = a[:, :, 1] - b[:, partner, 1]
+    # (two runs, not one: their sums run in mirrored orders, so they agree to round-off grown by
+    # the drift, measured 2e-10, not bit for bit)
+    assert np.max(np.hypot(dx, dy)) / np.abs(a).max() < 1e-8
+    # and the tilt matters: the +theta run is not its own mirror image
+    self_dx = a[:, :, 0] + a[:, partner, 0] - 2.0 * mid[:, None]
+    assert np.max(np.abs(self_dx)) / np.abs(a).max() > 1e-4

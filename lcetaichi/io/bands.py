@@ -163,6 +163,9 @@ def stage_caption(scene_raw: dict, index: int, scene=None) -> str:
     text = f"stage {index}: {stage['intensity_mW_cm2']:g} mW/cm$^2$, {mask}"
     if mask in ("aperture", "screen", "material") and stage.get("width_um") is not None:
         text += f" {stage['width_um']:g} µm"
+    angle = sc.stages[index].angle if sc.stages[index].angle is not None else sc.light.angle
+    if angle:  # a tilted beam (the bands are drawn vertical: the tilt is said here)
+        text += f", beam {math.degrees(angle):g}° from vertical"
     return text
 
 

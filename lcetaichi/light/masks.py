@@ -57,6 +57,14 @@ def window_intervals(kind: str, lo: float, hi: float) -> tuple[tuple[float, floa
     raise ValueError(f"a window is an aperture or a screen, not {kind!r}")
 
 
+def beam_frame(x: np.ndarray, angle: float) -> np.ndarray:
+    """Positions (N, 2) in the frame of a beam tilted by `angle` [rad] from +y towards +x: the
+    beam runs up the second coordinate, masks lie along the first (LightModel.to_beam_frame)."""
+    c, s = np.cos(angle), np.sin(angle)
+    x = np.asarray(x, dtype=float)
+    return np.stack([c * x[:, 0] - s * x[:, 1], s * x[:, 0] + c * x[:, 1]], axis=1)
+
+
 def smooth_step(s):
     """The C1 unit step of the "smooth" edge: 0 for s <= -1, 1 for s >= 1, (1 + s)^2 / 2 and
     1 - (1 - s)^2 / 2 between (a box convolved with a box: the edge's light rises over 2)."""

@@ -63,14 +63,8 @@ FAR = masks.FAR
 @ti.func
 def smooth_step(s):
     """masks.smooth_step: 0 below -1, 1 above 1, (1 + s)^2 / 2 and 1 - (1 - s)^2 / 2 between."""
-    f = 0.0
-    if s >= 1.0:
-        f = 1.0
-    elif s >= 0.0:
-        f = 1.0 - 0.5 * (1.0 - s) * (1.0 - s)
-    elif s > -1.0:
-        f = 0.5 * (1.0 + s) * (1.0 + s)
-    return f
+    t = ti.min(1.0, ti.max(-1.0, s))
+    return 0.5 * (1.0 + t) * (1.0 + t) if t < 0.0 else 1.0 - 0.5 * (1.0 - t) * (1.0 - t)
 # Interval slots for lab and material masks (a scene's intervals list is shorter than this).
 MAX_INTERVALS = 64
 # What a launch of LightModel.transfer_kernel moves (bits of its mode); io's layout is theirs:
@@ -626,6 +620,20 @@ class LightModel:
         thickness)."""
         gx, gy = self.mesh.grid_shape
         self.compute_straightened(x, self.x_work, gx, gy, base)
+
+    # ---- a beam at an angle -----------------------------------------------------------
+    @ti.kernel
+    def beam_frame_kernel(self, x: ti.template(), cis: ti.template(), base: ti.i32, c: float,
+                          s: float):
+        for i in range(self.node_count):
+            p = x[base + i]
+            self.x_work[i] = ti.Vector([c * p[0] - s * p[1], s * p[0] + c * p[1]])
+            self.node_cis_work[i] = cis[base + i]
+
+    def to_beam_frame(self, x, cis, angle: float, base: int = 0) -> None:
+        """x_work, node_cis_work = x, cis (node i at base + i) in the frame of a beam tilted by
+        `angle` towards +x (masks.beam_frame): the march up y' is the beam, masks lie along x'."""
+        self.beam_frame_kernel(x, cis, base, math.cos(angle), math.sin(angle))
 
     # ---- numpy conveniences (tests, tools) ---------------------------------------------
     def beer_at(self, positions, cis, intensity: float, depth: float) -> np.ndarray:

@@ -82,6 +82,7 @@ class Light:
     pass_interval_rad: float  # light pass (and trajectory sample) every this many rad of mode 1
     mask_edge: str = "node"  # lab-mask edges at the nodes: "node" (lit fraction) | "sharp" (0 or 1) | "smooth"
     edge_width: float = 30e-6  # the "smooth" edge's ramp, m
+    angle: float = 0.0  # the beam's tilt from +y towards +x, rad
 
 
 @dataclass(frozen=True)
@@ -107,7 +108,7 @@ class Stage:
     # Prescribed cis fraction (no light model): uniform value, or (bottom, top) linear through
     # the reference thickness with bottom = lit face y = 0.
     cis_fraction: float | tuple[float, float] | None
-
+    angle: float | None = None  # this stage's beam tilt, rad; None = light.angle
     @property
     def steady(self) -> bool:
         """True when the stage runs until steady rather than for a fixed time."""

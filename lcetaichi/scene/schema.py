@@ -8,6 +8,7 @@ is a ``SceneError`` whose message names the file, the dotted key, the value and 
 from __future__ import annotations
 
 import copy
+import math
 import re
 import tomllib
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ class Key:
 
 UM = dict(unit="micrometres", scale=1e-6)
 SECONDS = dict(unit="seconds", scale=1.0)
+DEGREES = dict(unit="degrees", scale=math.pi / 180.0)
 MW_CM2 = dict(unit="mW/cm^2", scale=10.0)  # 1 mW/cm^2 = 10 W/m^2
 
 SCHEMA: dict[str, tuple[Key, ...]] = {
@@ -99,6 +101,9 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         # each edge a C1 ramp edge_width_um wide (a penumbra: the drift converges with the mesh).
         Key("mask_edge", "mask_edge", Choice(["node", "sharp", "smooth"]), "node"),
         Key("edge_width_um", "edge_width", Number(gt=0, le=1e4, **UM), 30.0),
+        # The beam's direction: 0 = straight up (+y); positive tilts it towards +x.  Masks lie
+        # in a plane normal to the beam, below the strip; intensities are per area normal to it.
+        Key("angle_deg", "angle", Number(ge=-89, le=89, **DEGREES), 0.0),
     ),
     "output": (
         Key("snapshots", "snapshots", Number(ge=2, le=10000, integer=True), 40),
@@ -126,6 +131,7 @@ STAGE_KEYS: tuple[Key, ...] = (
     Key("start_width_um", "start_width", Number(gt=0, **UM)),
     Key("cis_fraction", "cis_fraction",
         AnyOf(Number(ge=0, le=1), Pair(("bottom", "top"), Number(ge=0, le=1)))),
+    Key("angle_deg", "angle", Number(ge=-89, le=89, **DEGREES)),  # this stage's beam (light.angle_deg)
 )
 
 _STAGE_KEY = {k.name: k for k in STAGE_KEYS}

@@ -198,6 +198,8 @@ def symmetric_twin(scene):
     if scene.dynamics.solver != "quasistatic":
         raise RunError("drift: needs dynamics.solver = \"quasistatic\" (equilibria between "
                        "snaps; the explicit solver has none)")
+    if scene.light.angle != 0.0 or any(st.angle not in (None, 0.0) for st in scene.stages):
+        raise RunError("drift: a tilted beam (angle_deg) has no mirror-symmetric path to follow")
     return dataclasses.replace(scene, light=dataclasses.replace(scene.light, mask_offset=0.0))
 
 

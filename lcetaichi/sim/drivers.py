@@ -138,15 +138,29 @@ def compile_light(sim) -> None:
         return
     eng = sim.engine
     cis = eng.cis()
-    light_model(sim).compile_time_resolved(eng.pool.node_x, eng.pool.node_cis, eng.node_base)
+    model = light_model(sim)
+    if any(beam_angle(sim, st) != 0.0 for st in sim.scene.stages[first:]):
+        # a tilted beam's pass runs on the work fields (another instance of the Beer kernel)
+        model.to_beam_frame(eng.pool.node_x, eng.pool.node_cis, 0.5, eng.node_base)
+        model.compile_time_resolved(model.x_work, model.node_cis_work)
+    model.compile_time_resolved(eng.pool.node_x, eng.pool.node_cis, eng.node_base)
     eng.set_cis(cis)
 
 
+def beam_angle(sim, stage) -> float:
+    """The stage's beam tilt [rad] (its angle_deg, else light.angle_deg)."""
+    return sim.scene.light.angle if stage.angle is None else stage.angle
+
+
 def stage_illumination(sim, stage) -> masks.Illumination:
-    """A stage's Illumination with its default centres resolved at the current positions."""
+    """A stage's Illumination with its default centres resolved at the current positions (in
+    the beam's frame: a mask centred on the strip is centred across the beam)."""
     stages = sim.scene.stages
     index = next((k for k, s in enumerate(stages) if s is stage), 0)
-    return masks.resolve_illumination(stages, index, sim.engine.positions(), sim.engine.mass,
+    x, angle = sim.engine.positions(), beam_angle(sim, stage)
+    if angle != 0.0:
+        x = masks.beam_frame(x, angle)
+    return masks.resolve_illumination(stages, index, x, sim.engine.mass,
                                       held_nodes(sim.mesh, sim.scene.strip.boundary),
                                       sim.scene.light.mask_offset, 0.5 * sim.mesh.length)
 
@@ -168,6 +182,7 @@ class LightDriver(CisDriver):
         light = sim.scene.light
         self._model = None
         self.illumination = stage_illumination(sim, stage)
+        self.angle = beam_angle(sim, stage)
         self.tau = light.cis_lifetime
         self.saturation = light.saturation_intensity
         self.depth = light.penetration_depth
@@ -195,7 +210,7 @@ class LightDriver(CisDriver):
         if ill.lit and intensity > 0.0:
             if ill.ramps_width:
                 model.set_illumination(ill, tm)
-            model.compute_beer(eng.pool.node_x, eng.pool.node_cis, intensity, self.depth, eng.node_base)
+            self._beer(intensity, blend=False)
             self._dark_filled = False
         else:
             if self.settled:
@@ -221,11 +236,21 @@ class LightDriver(CisDriver):
         intensity = ill.intensity_at(tm)
         if not (ill.lit and intensity > 0.0):
             return False
-        model.compute_beer(eng.pool.node_x, eng.pool.node_cis, intensity, self.depth, eng.node_base,
-                           blend=True)
+        self._beer(intensity, blend=True)
         eng.set_cis(cis_start)
         model.isomerize(eng.pool.node_cis, dt_chunk / mps, self.tau, self.saturation, eng.node_base)
         return True
+
+    def _beer(self, intensity: float, blend: bool) -> None:
+        """The Beer pass through the strip as the engine holds it, in the beam's frame when
+        the beam is tilted (at 0 the engine's own fields, as before the angle existed)."""
+        model, eng = self.model, self.sim.engine
+        if self.angle == 0.0:
+            model.compute_beer(eng.pool.node_x, eng.pool.node_cis, intensity, self.depth,
+                               eng.node_base, blend=blend)
+            return
+        model.to_beam_frame(eng.pool.node_x, eng.pool.node_cis, self.angle, eng.node_base)
+        model.compute_beer(model.x_work, model.node_cis_work, intensity, self.depth, 0, blend=blend)
 
     def steady(self) -> bool:
         """Isomerization steady: max |dn_t/dt| tau below the scene's steady_tolerance (and any
