@@ -6,6 +6,7 @@ rendering on."""
 import json
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -20,16 +21,23 @@ SCENES = sorted(p for p in (ROOT / "scenes").glob("*.toml") if not p.name.starts
 
 
 def tiny(path):
-    n = len(load_scene(path).stages)
+    """--set overrides for a tiny run: each of the file's stage tables (a repeated block's: its
+    entries, run twice) 5 ms long, with ramps, widths and start widths to fit a 200 um strip."""
     sets = ["strip.length_um=200", "mesh.rows=1", "output.render=false", "dynamics.max_steady_s=0.005"]
-    sets += [f"stages.{k}.duration=0.005" for k in range(n)]
-    for k, stage in enumerate(load_scene(path).stages):
-        if stage.ramp:
-            sets.append(f"stages.{k}.ramp_s=0.002")
-        if stage.width is not None and stage.width > 150e-6:
-            sets.append(f"stages.{k}.width_um=100")
-        if stage.start_width is not None:
-            sets.append(f"stages.{k}.start_width_um=180")
+    tables = tomllib.loads(Path(path).read_text()).get("stages", [{}])
+    for k, table in enumerate(tables):
+        entries = [(f"stages.{k}", table)]
+        if "block" in table:
+            sets.append(f"stages.{k}.repeat=2")
+            entries = [(f"stages.{k}.block.{j}", entry) for j, entry in enumerate(table["block"])]
+        for key, entry in entries:
+            sets.append(f"{key}.duration=0.005")
+            if entry.get("ramp_s"):
+                sets.append(f"{key}.ramp_s=0.002")
+            if entry.get("width_um") is not None and entry["width_um"] > 150:
+                sets.append(f"{key}.width_um=100")
+            if entry.get("start_width_um") is not None:
+                sets.append(f"{key}.start_width_um=180")
     return sets
 
 

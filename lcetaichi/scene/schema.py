@@ -256,11 +256,65 @@ def _read_stages(value: Any, where: Where, errors: _Errors) -> tuple[list, list]
         at = where.child(i)
         if not errors.attempt(_table, at, table, "a table, written [[stages]]"):
             continue
-        raw, si, ok = _read_keys(table, STAGE_KEYS, at, errors)
-        if ok and errors.attempt(_check_stage, table, raw, si, at):
-            raws.append(raw)
-            stages.append(Stage(**si))
+        if "repeat" in table or "block" in table:  # a block of stages, repeated
+            count, block = _read_block(table, at, errors)
+            for _ in range(count):
+                raws += [copy.deepcopy(raw) for raw, _ in block]
+                stages += [stage for _, stage in block]
+            continue
+        stage = _read_stage(table, at, errors)
+        if stage is not None:
+            raws.append(stage[0])
+            stages.append(stage[1])
     return raws, stages
+
+
+def _read_stage(table: dict, at: Where, errors: _Errors):
+    """(raw, Stage) of one stage table, or None (its errors kept)."""
+    raw, si, ok = _read_keys(table, STAGE_KEYS, at, errors)
+    if ok and errors.attempt(_check_stage, table, raw, si, at):
+        return raw, Stage(**si)
+    return None
+
+
+REPEAT = Number(ge=1, le=1000, integer=True)
+
+
+def _read_block(table: dict, at: Where, errors: _Errors) -> tuple[int, list]:
+    """A [[stages]] table `repeat = N` with its [[stages.block]] tables: (N, [(raw, Stage)]) -
+    the block's stages run N times in order (set/reset cycles); the scene's stages are the
+    expansion, numbered from 0 as they run."""
+    ok = all([errors.attempt(at.unknown, name, ["repeat", "block"])
+              for name in table if name not in ("repeat", "block")])
+    count = 0
+    if table.get("repeat") is None:
+        errors.attempt(at.child("repeat").fail, ABSENT, "is missing: a [[stages.block]] needs it",
+                       REPEAT.describe())
+    elif not REPEAT.accepts(table["repeat"]):
+        errors.attempt(at.child("repeat").fail, table["repeat"],
+                       f"has the wrong type ({type_name(table['repeat'])})", REPEAT.describe())
+    elif errors.attempt(REPEAT.convert, table["repeat"], at.child("repeat")):
+        count = int(table["repeat"])
+    block = table.get("block")
+    hint = "a non-empty array of stage tables, written [[stages.block]]"
+    if not isinstance(block, list) or not block:
+        errors.attempt(at.child("block").fail, ABSENT if block is None else block,
+                       "is missing" if block is None else f"has the wrong type ({type_name(block)})", hint)
+        return 0, []
+    items = []
+    for j, entry in enumerate(block):
+        where = at.child("block").child(j)
+        if not errors.attempt(_table, where, entry, hint):
+            ok = False
+            continue
+        if "repeat" in entry or "block" in entry:
+            errors.attempt(where.fail, ABSENT, "is a block inside a block", "a stage (blocks do not nest)")
+            ok = False
+            continue
+        stage = _read_stage(entry, where, errors)
+        ok = ok and stage is not None
+        items.append(stage)
+    return (count, items) if ok and count else (0, [])
 
 
 def _default_name(stem: str | None) -> str:

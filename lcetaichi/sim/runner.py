@@ -29,6 +29,7 @@ from lcetaichi.scene.model import first_lit_stage
 from lcetaichi.sim import checkpoint
 from lcetaichi.sim.interrupts import Interrupted, catching_signals
 from lcetaichi.sim.recorder import Recorder
+from lcetaichi.sim.cycles import find_cycles
 from lcetaichi.sim.snaps import find_snaps
 from lcetaichi.sim.chunks import drive
 from lcetaichi.sim.simulation import Simulation
@@ -192,6 +193,9 @@ def summarize(sim: Simulation, recorder: Recorder, reports: list[dict], wall: fl
         "energy_release_mJ_cm3": first.get("energy_release_mJ_cm3"),
         **{key: first.get(key) for key in SNAP_FIGURES},
         "snaps": snaps,
+        # repeated snapping: complete cycles after the first, their period, half the mid-span's
+        # peak-to-peak, which way the snaps run along the strip (sim/cycles.py)
+        **find_cycles(snaps, arrays, mesh.thickness),
         "mid_deflection_um": d * 1e6,
         "length_ratio": measure.length_ratio(mesh, x),
         "thickness_ratio": measure.thickness_ratio(mesh, x),
