@@ -132,6 +132,8 @@ def _point_row(overrides: Mapping[str, Any], raw: Mapping | None, summary: dict 
     row.update(light_columns(raw, overrides))
     for name in OUTCOME:
         row[name] = None if summary is None else summary.get(name)
+    if summary is not None and summary.get("snaps") is not None:
+        row["snap_count"] = len(summary["snaps"])
     if summary is not None and summary.get("status") == "completed":
         row["status"] = "completed"
     else:

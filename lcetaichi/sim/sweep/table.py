@@ -37,14 +37,14 @@ DEFAULT_ROOT = Path("runs") / "sweeps"
 # ``--fe RESULTS.csv`` reads the table as it is.
 COLUMNS_BEFORE = ("index", "point")
 COLUMNS_AFTER = ("mask", "intensity_mW_cm2", "width_um", "status", "initial_state", "final_state",
-                 "snapped", "snap_time_s", "mid_deflection_um", "energy_release_mJ_cm3", "steps",
-                 "wall_s", "error")
-# the columns a point's run summary gives
+                 "snapped", "snap_time_s", "mid_deflection_um", "energy_release_mJ_cm3", "snap_count",
+                 "cycles", "period_s", "travel_direction", "steps", "wall_s", "error")
+# the columns a point's run summary gives (snap_count: the length of its `snaps`)
 OUTCOME = ("initial_state", "final_state", "snapped", "snap_time_s", "mid_deflection_um",
-           "energy_release_mJ_cm3", "steps")
+           "energy_release_mJ_cm3", "snap_count", "cycles", "period_s", "travel_direction", "steps")
 _FLOAT_COLUMNS = {"intensity_mW_cm2", "width_um", "snap_time_s", "mid_deflection_um",
-                  "energy_release_mJ_cm3", "wall_s"}
-_INT_COLUMNS = {"index", "steps"}
+                  "energy_release_mJ_cm3", "period_s", "wall_s"}
+_INT_COLUMNS = {"index", "steps", "snap_count", "cycles", "travel_direction"}
 
 
 def csv_text(value: Any) -> str:
