@@ -285,7 +285,7 @@ def test_live_renderer_throttles_and_numbers_snapshots(tmp_path):
     mesh, raw = make_run(tmp_path)
     clock = [0.0]
     live = render.LiveRenderer(tmp_path, raw, every_wall_s=2.0, clock=lambda: clock[0])
-    sim, rec = SimpleNamespace(mesh=mesh), FakeRecorder(mesh)
+    sim, rec = SimpleNamespace(mesh=mesh, mech_per_second=1.0), FakeRecorder(mesh)
     rec.add(0.0, 0)
     live(sim, rec)  # first call draws
     assert (tmp_path / "latest.png").exists()
@@ -317,10 +317,10 @@ def test_live_renderer_error_switches_it_off_with_a_warning(tmp_path):
     rec = FakeRecorder(mesh)
     rec.add(0.0, 5)  # a stage the scene does not have
     with pytest.warns(RuntimeWarning, match="live rendering switched off"):
-        live(SimpleNamespace(mesh=mesh), rec)
+        live(SimpleNamespace(mesh=mesh, mech_per_second=1.0), rec)
     assert live.error is not None
     rec.add(0.1, 0)
-    live(SimpleNamespace(mesh=mesh), rec)  # stays off
+    live(SimpleNamespace(mesh=mesh, mech_per_second=1.0), rec)  # stays off
     assert not (tmp_path / "latest.png").exists()
 
 

@@ -28,14 +28,19 @@ def _scene(solver: str, edge: str, offset_um: float):
                     "duration": 0.7}]})
 
 
+def _partner(X) -> np.ndarray:
+    """partner[i]: the node at node i's mirror image about the strip's middle (reference X)."""
+    span = X[:, 0].min() + X[:, 0].max()
+    index = {(round(a * 1e12), round(b * 1e12)): i for i, (a, b) in enumerate(X)}
+    return np.array([index[(round((span - a) * 1e12), round(b * 1e12))] for a, b in X])
+
+
 def mirror_asymmetry(out) -> float:
     """The largest distance, over every snapshot, between the strip and its mirror image about
     the vertical line through its ends' middle, relative to the largest coordinate."""
     with np.load(out / "trajectory.npz") as tr:
         X, snaps = tr["node_X"], tr["snap_x"]
-    span = X[:, 0].min() + X[:, 0].max()
-    index = {(round(a * 1e12), round(b * 1e12)): i for i, (a, b) in enumerate(X)}
-    partner = np.array([index[(round((span - a) * 1e12), round(b * 1e12))] for a, b in X])
+    partner = _partner(X)
     ends = 0.5 * (snaps[:, :, 0].min(axis=1) + snaps[:, :, 0].max(axis=1))  # the mirror line
     dx = snaps[:, :, 0] + snaps[:, partner, 0] - 2.0 * ends[:, None]
     dy = snaps[:, :, 1] - snaps[:, partner, 1]
@@ -77,9 +82,7 @@ def test_a_tilted_beam_and_its_mirror_image_give_mirror_image_runs(tmp_path):
     X, a, ta = runs[1]
     _, b, tb = runs[-1]
     np.testing.assert_allclose(ta, tb, rtol=1e-9)  # the same steps, to round-off
-    span = X[:, 0].min() + X[:, 0].max()
-    index = {(round(p * 1e12), round(q * 1e12)): i for i, (p, q) in enumerate(X)}
-    partner = np.array([index[(round((span - p) * 1e12), round(q * 1e12))] for p, q in X])
+    partner = _partner(X)
     mid = 0.5 * (a[:, :, 0].min(axis=1) + a[:, :, 0].max(axis=1))
     dx = a[:, :, 0] + b[:, partner, 0] - 2.0 * mid[:, None]
     dy = a[:, :, 1] - b[:, partner, 1]

@@ -24,6 +24,7 @@ import numpy as np
 
 from lcetaichi.fe.mesh import build_strip_mesh, held_of_faces
 from lcetaichi.light import masks
+from lcetaichi.scene.model import beam_angle
 from lcetaichi.scene.schema import scene_from_dict
 
 __all__ = ["Bands", "SceneLight", "end_faces", "held_nodes", "merge", "complement", "shines",
@@ -163,7 +164,7 @@ def stage_caption(scene_raw: dict, index: int, scene=None) -> str:
     text = f"stage {index}: {stage['intensity_mW_cm2']:g} mW/cm$^2$, {mask}"
     if mask in ("aperture", "screen", "material") and stage.get("width_um") is not None:
         text += f" {stage['width_um']:g} µm"
-    angle = sc.stages[index].angle if sc.stages[index].angle is not None else sc.light.angle
+    angle = beam_angle(sc, sc.stages[index])
     if angle:  # a tilted beam (the bands are drawn vertical: the tilt is said here)
         text += f", beam {math.degrees(angle):g}° from vertical"
     return text

@@ -604,9 +604,8 @@ class LiveRenderer:
         return render_frame(node_X, elem_nodes, x, tr.snap_cis[-1], t, lit=bands.lit,
                             screens=bands.screens, clamps=clamps, title=title, view=self.view,
                             size=frame_size(self.view, panel=True), material=bands.material,
-                            time_text=_frame_time_text(
-                                t, light_on, compression=1.0 / getattr(sim, "mech_per_second", 1.0)),
-                            panel=True)
+                            panel=True, time_text=_frame_time_text(
+                                t, light_on, compression=1.0 / sim.mech_per_second))
 
 
 # --------------------------------------------------------------------------------------------

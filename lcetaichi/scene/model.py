@@ -119,6 +119,11 @@ class Stage:
         return self.light == "on"
 
 
+def beam_angle(scene, stage) -> float:
+    """A stage's beam tilt [rad]: its own angle_deg, else light.angle_deg."""
+    return scene.light.angle if stage.angle is None else stage.angle
+
+
 def first_lit_stage(stages) -> int | None:
     """The index of the first stage with light (or a prescribed cis field): the light comes on
     at its start.  None: the light never comes on.  (Stages may be Stage objects or anything

@@ -34,12 +34,12 @@ import dataclasses
 import math
 import sys
 
-import numpy as np
-
 from pathlib import Path
 
+import numpy as np
+
 from lcetaichi.errors import RunError
-from lcetaichi.scene.model import first_lit_stage
+from lcetaichi.scene.model import beam_angle, first_lit_stage
 
 # the runs' modules (Taichi) are imported inside the functions: `lcetaichi` imports this module
 # at every start to register the command
@@ -180,13 +180,10 @@ class DriftMonitor:
     def measure(self, sim) -> None:
         solver, ill = self.loop.solver, self.illumination
         t = self.last = sim.time
-        eng = sim.engine
-        x, cis = np.array(solver.x), eng.cis()
+        x, cis = np.array(solver.x), sim.engine.cis()
         ts = t - self.t0_s
         jac = FeedbackJacobian(sim, solver.eq, x, cis, ill, ts)
-        sigma, self.mode = antisymmetric_growth(jac, self.partner, self.mode)
-        eng.set_cis(cis)
-        solver.eq.evaluate(x)  # the engine where the solver left it
+        sigma, self.mode = antisymmetric_growth(jac, self.partner, self.mode)  # engine left at (x, c)
         self.rows.append({"time_s": t, "stage": self.stage, "intensity_mW_cm2": jac.intensity / 10.0,
                           "growth_per_s": sigma})
         if self.log is not None:
@@ -198,7 +195,7 @@ def symmetric_twin(scene):
     if scene.dynamics.solver != "quasistatic":
         raise RunError("drift: needs dynamics.solver = \"quasistatic\" (equilibria between "
                        "snaps; the explicit solver has none)")
-    if scene.light.angle != 0.0 or any(st.angle not in (None, 0.0) for st in scene.stages):
+    if any(beam_angle(scene, st) != 0.0 for st in scene.stages):
         raise RunError("drift: a tilted beam (angle_deg) has no mirror-symmetric path to follow")
     return dataclasses.replace(scene, light=dataclasses.replace(scene.light, mask_offset=0.0))
 
@@ -262,7 +259,7 @@ def _load(path, overrides):
     return load_scene(path, overrides)
 
 
-def _stage_keys(scene) -> int:
+def _first_lit(scene) -> int:
     k = first_lit_stage(scene.stages)
     if k is None:
         raise RunError("drift: the scene has no lit stage")
@@ -279,7 +276,7 @@ def drift_study(path, overrides=(), every_s: float = 0.02, offsets_um=(), steady
     overrides = list(overrides)
     scene = _load(path, overrides)
     symmetric_twin(scene)  # the solver check, before any run
-    lit = _stage_keys(scene)
+    lit = _first_lit(scene)
     say = log or (lambda msg: None)
     say(f"drift: the symmetric path of {scene.name} (light.mask_offset_um = 0)")
     path_rows = growth_path(scene, every_s, arch, log)
@@ -419,7 +416,7 @@ def register(subparsers) -> None:
                    help="physical seconds between two growth rates on the path (default: 0.02)")
     p.add_argument("--offsets", metavar="LIST", type=_offsets,
                    help="also run at these mask offsets (um, comma-separated) against the law")
-    p.add_argument("--steady", metavar="A:B:N", type=range_type(at_least=0, unit="mW/cm^2"),
+    p.add_argument("--steady", metavar="A:B:N", type=range_type(above=0, unit="mW/cm^2"),
                    help="the growth at the symmetric steady state of the first lit stage held "
                         "until steady, at N intensities from A to B (mW/cm^2)")
     p.add_argument("--out", metavar="DIR", default="runs/drift", help="output folder (default: runs/drift)")

@@ -19,7 +19,7 @@ import numpy as np
 
 from lcetaichi.fe.mesh import held_nodes
 from lcetaichi.light import masks
-from lcetaichi.scene.model import first_lit_stage
+from lcetaichi.scene.model import beam_angle, first_lit_stage
 
 if TYPE_CHECKING:
     from lcetaichi.light.model import LightModel
@@ -139,17 +139,12 @@ def compile_light(sim) -> None:
     eng = sim.engine
     cis = eng.cis()
     model = light_model(sim)
-    if any(beam_angle(sim, st) != 0.0 for st in sim.scene.stages[first:]):
-        # a tilted beam's pass runs on the work fields (another instance of the Beer kernel)
-        model.to_beam_frame(eng.pool.node_x, eng.pool.node_cis, 0.5, eng.node_base)
+    tilted = [a for st in sim.scene.stages[first:] if (a := beam_angle(sim.scene, st)) != 0.0]
+    if tilted:  # a tilted beam's pass runs on the work fields (another instance of the Beer kernel)
+        model.to_beam_frame(eng.pool.node_x, eng.pool.node_cis, tilted[0], eng.node_base)
         model.compile_time_resolved(model.x_work, model.node_cis_work)
     model.compile_time_resolved(eng.pool.node_x, eng.pool.node_cis, eng.node_base)
     eng.set_cis(cis)
-
-
-def beam_angle(sim, stage) -> float:
-    """The stage's beam tilt [rad] (its angle_deg, else light.angle_deg)."""
-    return sim.scene.light.angle if stage.angle is None else stage.angle
 
 
 def stage_illumination(sim, stage) -> masks.Illumination:
@@ -157,7 +152,7 @@ def stage_illumination(sim, stage) -> masks.Illumination:
     the beam's frame: a mask centred on the strip is centred across the beam)."""
     stages = sim.scene.stages
     index = next((k for k, s in enumerate(stages) if s is stage), 0)
-    x, angle = sim.engine.positions(), beam_angle(sim, stage)
+    x, angle = sim.engine.positions(), beam_angle(sim.scene, stage)
     if angle != 0.0:
         x = masks.beam_frame(x, angle)
     return masks.resolve_illumination(stages, index, x, sim.engine.mass,
@@ -182,7 +177,7 @@ class LightDriver(CisDriver):
         light = sim.scene.light
         self._model = None
         self.illumination = stage_illumination(sim, stage)
-        self.angle = beam_angle(sim, stage)
+        self.angle = beam_angle(sim.scene, stage)
         self.tau = light.cis_lifetime
         self.saturation = light.saturation_intensity
         self.depth = light.penetration_depth
