@@ -430,7 +430,7 @@ def solve_state(problem: BeamProblem, branch: str, tol: float = 1e-11, max_iter:
             state.breaks, state.jacobian = breaks, jac
             return _refined(state)
         if jac is None:
-            jac = _edge_jacobian(problem, branch, lab_edges, breaks, F, state if tracking else None)
+            jac = _edge_jacobian(problem, branch, residual, breaks, F, state if tracking else None)
             if jac is None:
                 return None
         try:
@@ -453,9 +453,9 @@ def solve_state(problem: BeamProblem, branch: str, tol: float = 1e-11, max_iter:
     return None
 
 
-def _edge_jacobian(problem, branch, lab_edges, breaks, F, state, h: float = 1e-7):
-    """d(alpha_edge - breaks)/d(breaks) by forward differences (the state continued to each
-    probe)."""
+def _edge_jacobian(problem, branch, residual, breaks, F, state, h: float = 1e-7):
+    """d residual/d(breaks) by forward differences, F the residual at breaks (the state
+    continued to each probe; residual(state, breaks) = alpha_edge - breaks)."""
     jac = np.empty((breaks.size, breaks.size))
     for k in range(breaks.size):
         probe = breaks.copy()
@@ -463,7 +463,7 @@ def _edge_jacobian(problem, branch, lab_edges, breaks, F, state, h: float = 1e-7
         other = _continued(problem, probe, state, branch)
         if other is None:
             return None
-        jac[:, k] = (np.array([other.alpha_at_x(e) for e in lab_edges]) - probe - F) / h
+        jac[:, k] = (residual(other, probe) - F) / h
     return jac
 
 
